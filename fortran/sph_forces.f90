@@ -1,0 +1,103 @@
+!> Rates of change from particle interactions, one gathered pair loop per option set:
+!> continuity, the symmetric pressure term, artificial (Monaghan 1992) or laminar
+!> (Lo & Shao 2002) viscosity, the XSPH correction and the pair term of the time-step limit.
+!>
+!> The option choice (dimension, kernel, viscosity) is made once in forces_compute, which
+!> calls a routine specialised at compile time: the shared body sph_rates_body.inc sees
+!> ndim, kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
+module sph_forces
+  use sph_kinds, only: wp, max_dim
+  use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar
+  use sph_particles, only: particles_t, kind_fluid
+  use sph_kernels, only: kernel_t
+  use sph_neighbours, only: grid_t, grid_cell_coords
+  implicit none
+  private
+  public :: pair_params_t, forces_compute
+
+  !> Scalars of the pair terms.
+  type pair_params_t
+    real(wp) :: eta2 = 0.0_wp    !< (0.1 h)^2, keeps 1/(r^2 + eta^2) finite
+    real(wp) :: alpha = 0.0_wp   !< artificial viscosity coefficient
+    real(wp) :: nu0 = 0.0_wp     !< laminar kinematic viscosity
+  end type pair_params_t
+
+contains
+
+  !> acc (without body force), drho, xsph and visc_rate of every particle.
+  subroutine forces_compute(p, g, ker, prm, visc)
+    type(particles_t), intent(inout) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    type(pair_params_t), intent(in) :: prm
+    integer, intent(in) :: visc
+    integer :: ndim
+
+    ndim = p%dim
+    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
+      call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
+      call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
+      call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
+      call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
+      call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
+      call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
+      call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
+      call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
+                  p%acc, p%drho, p%xsph, p%visc_rate)
+  end subroutine forces_compute
+
+  subroutine rates_2d_cubic_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_cubic_artificial
+
+  subroutine rates_2d_cubic_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_cubic_laminar
+
+  subroutine rates_2d_wendland_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_wendland_artificial
+
+  subroutine rates_2d_wendland_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_wendland_laminar
+
+  subroutine rates_3d_cubic_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_cubic_artificial
+
+  subroutine rates_3d_cubic_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_cubic_laminar
+
+  subroutine rates_3d_wendland_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_wendland_artificial
+
+  subroutine rates_3d_wendland_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_wendland_laminar
+
+end module sph_forces

@@ -1,0 +1,155 @@
+!> Run options of the solver: one flat record of scalars, filled from Python, validated once.
+!>
+!> Axis convention: x (index 1) streamwise; in 2D index 2 is vertical (z);
+!> in 3D index 2 is spanwise (y) and index 3 vertical (z).
+module sph_options
+  use sph_kinds, only: wp, max_dim, errmsg_len
+  implicit none
+  private
+  public :: options_t, options_validate
+  public :: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar
+  public :: integrator_predictor_corrector, integrator_symplectic
+
+  !> Kernel names (see sph_kernels).
+  integer, parameter :: kernel_cubic = 1, kernel_wendland = 2
+  !> Viscosity models (see sph_viscosity).
+  integer, parameter :: visc_artificial = 1, visc_laminar = 2
+  !> Time integrators (see sph_integrators).
+  integer, parameter :: integrator_predictor_corrector = 1, integrator_symplectic = 2
+
+  !> Every option of a run. Integers stand for logicals (0/1) to keep the binding simple.
+  type options_t
+    integer :: dim = 2                      !< spatial dimension, 2 or 3
+    integer :: kernel = kernel_wendland
+    integer :: viscosity = visc_artificial
+    integer :: integrator = integrator_predictor_corrector
+    real(wp) :: dx = 0.0_wp                 !< initial particle spacing [m]
+    real(wp) :: h = 0.0_wp                  !< smoothing length [m]
+    real(wp) :: rho0 = 1000.0_wp            !< reference density [kg/m^dim]
+    real(wp) :: c0 = 0.0_wp                 !< reference speed of sound [m/s]
+    real(wp) :: alpha = 0.3_wp              !< artificial viscosity coefficient
+    real(wp) :: nu0 = 1.0e-6_wp             !< kinematic viscosity (laminar) [m2/s]
+    real(wp) :: xsph_eps = 0.5_wp           !< XSPH coefficient
+    real(wp) :: gravity(max_dim) = 0.0_wp   !< body force per unit mass [m/s2]
+    integer :: periodic(max_dim) = 0        !< 1 where the domain is periodic along that axis
+    real(wp) :: domain_min(max_dim) = 0.0_wp !< lower corner of the domain (period start)
+    real(wp) :: domain_max(max_dim) = 0.0_wp !< upper corner of the domain (period end)
+    real(wp) :: dt = 1.0e-4_wp              !< fixed (or first) time step [s]
+    integer :: variable_dt = 0              !< 1: CFL / force / viscous limits every step
+    real(wp) :: cfl = 0.2_wp
+    real(wp) :: dt_min = 1.0e-9_wp          !< a smaller variable step stops the run [s]
+    integer :: boundary_update_interval = 1 !< dynamic boundary density updated every N steps
+    integer :: boundary_density_clip = 1    !< 1: boundary density never below rho0
+    integer :: shepard_interval = 0         !< Shepard density filter every N steps (0: off)
+    real(wp) :: rho_min_ratio = 0.8_wp      !< a density below rho_min_ratio*rho0 stops the run
+    real(wp) :: rho_max_ratio = 1.25_wp     !< a density above rho_max_ratio*rho0 stops the run
+  end type options_t
+
+contains
+
+  !> Checks every option against its allowed range; ierr /= 0 and a message naming the first bad one.
+  subroutine options_validate(opt, ierr, errmsg)
+    type(options_t), intent(in) :: opt
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: d
+
+    ierr = 0
+    errmsg = ''
+    if (opt%dim < 2 .or. opt%dim > 3) then
+      call fail_int('dim', opt%dim, 'must be 2 or 3'); return
+    end if
+    if (opt%kernel /= kernel_cubic .and. opt%kernel /= kernel_wendland) then
+      call fail_int('kernel', opt%kernel, 'must be 1 (cubic) or 2 (wendland)'); return
+    end if
+    if (opt%viscosity /= visc_artificial .and. opt%viscosity /= visc_laminar) then
+      call fail_int('viscosity', opt%viscosity, 'must be 1 (artificial) or 2 (laminar)'); return
+    end if
+    if (opt%integrator /= integrator_predictor_corrector .and. opt%integrator /= integrator_symplectic) then
+      call fail_int('integrator', opt%integrator, 'must be 1 (predictor-corrector) or 2 (symplectic)'); return
+    end if
+    if (.not. (opt%dx > 0.0_wp)) then
+      call fail_real('dx', opt%dx, 'must be > 0'); return
+    end if
+    if (.not. (opt%h >= 0.5_wp * opt%dx .and. opt%h <= 3.0_wp * opt%dx)) then
+      call fail_real('h', opt%h, 'must lie in [0.5, 3] * dx'); return
+    end if
+    if (.not. (opt%rho0 > 0.0_wp)) then
+      call fail_real('rho0', opt%rho0, 'must be > 0'); return
+    end if
+    if (.not. (opt%c0 > 0.0_wp)) then
+      call fail_real('c0', opt%c0, 'must be > 0'); return
+    end if
+    if (.not. (opt%alpha >= 0.0_wp .and. opt%alpha <= 10.0_wp)) then
+      call fail_real('alpha', opt%alpha, 'must lie in [0, 10]'); return
+    end if
+    if (.not. (opt%nu0 >= 0.0_wp .and. opt%nu0 <= 1.0_wp)) then
+      call fail_real('nu0', opt%nu0, 'must lie in [0, 1] m2/s'); return
+    end if
+    if (.not. (opt%xsph_eps >= 0.0_wp .and. opt%xsph_eps <= 1.0_wp)) then
+      call fail_real('xsph_eps', opt%xsph_eps, 'must lie in [0, 1]'); return
+    end if
+    if (.not. all(abs(opt%gravity) < 1.0e3_wp)) then
+      call fail_real('gravity', maxval(abs(opt%gravity)), 'components must be finite and below 1000 m/s2'); return
+    end if
+    do d = 1, opt%dim
+      if (opt%periodic(d) /= 0 .and. opt%periodic(d) /= 1) then
+        call fail_int('periodic', opt%periodic(d), 'flags must be 0 or 1'); return
+      end if
+      if (.not. (opt%domain_max(d) > opt%domain_min(d))) then
+        call fail_real('domain_max', opt%domain_max(d), 'must exceed domain_min on every axis'); return
+      end if
+      if (opt%periodic(d) == 1 .and. opt%domain_max(d) - opt%domain_min(d) < 6.0_wp * opt%h) then
+        call fail_real('domain length (periodic axis)', opt%domain_max(d) - opt%domain_min(d), &
+                       'must be at least 6 h (three neighbour cells)'); return
+      end if
+    end do
+    if (opt%periodic(opt%dim) /= 0) then
+      call fail_int('periodic', opt%periodic(opt%dim), 'the vertical axis cannot be periodic'); return
+    end if
+    if (.not. (opt%dt > 0.0_wp .and. opt%dt < 1.0_wp)) then
+      call fail_real('dt', opt%dt, 'must lie in (0, 1) s'); return
+    end if
+    if (opt%variable_dt /= 0 .and. opt%variable_dt /= 1) then
+      call fail_int('variable_dt', opt%variable_dt, 'must be 0 or 1'); return
+    end if
+    if (.not. (opt%cfl > 0.0_wp .and. opt%cfl <= 1.0_wp)) then
+      call fail_real('cfl', opt%cfl, 'must lie in (0, 1]'); return
+    end if
+    if (.not. (opt%dt_min >= 0.0_wp .and. opt%dt_min < opt%dt)) then
+      call fail_real('dt_min', opt%dt_min, 'must lie in [0, dt)'); return
+    end if
+    if (opt%boundary_update_interval < 1) then
+      call fail_int('boundary_update_interval', opt%boundary_update_interval, 'must be >= 1'); return
+    end if
+    if (opt%boundary_density_clip /= 0 .and. opt%boundary_density_clip /= 1) then
+      call fail_int('boundary_density_clip', opt%boundary_density_clip, 'must be 0 or 1'); return
+    end if
+    if (opt%shepard_interval < 0) then
+      call fail_int('shepard_interval', opt%shepard_interval, 'must be >= 0 (0 = off)'); return
+    end if
+    if (.not. (opt%rho_min_ratio > 0.0_wp .and. opt%rho_min_ratio < 1.0_wp)) then
+      call fail_real('rho_min_ratio', opt%rho_min_ratio, 'must lie in (0, 1)'); return
+    end if
+    if (.not. (opt%rho_max_ratio > 1.0_wp .and. opt%rho_max_ratio < 10.0_wp)) then
+      call fail_real('rho_max_ratio', opt%rho_max_ratio, 'must lie in (1, 10)'); return
+    end if
+
+  contains
+
+    subroutine fail_int(name, value, rule)
+      character(len=*), intent(in) :: name, rule
+      integer, intent(in) :: value
+      ierr = 1
+      write (errmsg, '(a,a,a,i0,a,a)') 'invalid option ', name, ' = ', value, ': ', rule
+    end subroutine fail_int
+
+    subroutine fail_real(name, value, rule)
+      character(len=*), intent(in) :: name, rule
+      real(wp), intent(in) :: value
+      ierr = 1
+      write (errmsg, '(a,a,a,es12.5,a,a)') 'invalid option ', name, ' = ', value, ': ', rule
+    end subroutine fail_real
+  end subroutine options_validate
+
+end module sph_options

@@ -1,0 +1,125 @@
+!> Particle storage as a structure of arrays, vectors stored as (dim, n).
+!>
+!> Particles are reordered by cell at every neighbour rebuild (sph_neighbours);
+!> `id` keeps each particle's original 0-based index so that outputs can be put
+!> back in input order.
+module sph_particles
+  use sph_kinds, only: wp
+  implicit none
+  private
+  public :: particles_t, particles_alloc, particles_permute
+  public :: kind_fluid, kind_boundary
+
+  !> Particle kinds.
+  integer, parameter :: kind_fluid = 0, kind_boundary = 1
+
+  !> The particle state, its rates and the start-of-step copy used by the integrators.
+  type particles_t
+    integer :: dim = 0                       !< spatial dimension
+    integer :: n = 0                         !< number of particles
+    real(wp), allocatable :: pos(:,:)        !< position (dim, n) [m]
+    real(wp), allocatable :: vel(:,:)        !< velocity (dim, n) [m/s]
+    real(wp), allocatable :: rho(:)          !< density
+    real(wp), allocatable :: mass(:)         !< mass
+    real(wp), allocatable :: press(:)        !< pressure (from the equation of state)
+    real(wp), allocatable :: sound(:)        !< speed of sound (from the equation of state)
+    real(wp), allocatable :: p_over_rho2(:)  !< press / rho**2, cached for the pair loop
+    integer, allocatable :: kind(:)          !< kind_fluid or kind_boundary
+    integer, allocatable :: id(:)            !< original 0-based index
+    real(wp), allocatable :: acc(:,:)        !< d vel / dt of the last force evaluation
+    real(wp), allocatable :: drho(:)         !< d rho / dt of the last force evaluation
+    real(wp), allocatable :: xsph(:,:)       !< XSPH velocity correction (without eps)
+    real(wp), allocatable :: visc_rate(:)    !< max over pairs of r.v/(r^2+eta^2), for the time step
+    real(wp), allocatable :: pos_start(:,:)  !< state at the start of the step
+    real(wp), allocatable :: vel_start(:,:)
+    real(wp), allocatable :: rho_start(:)
+    real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*n
+    integer, allocatable :: iwork(:)         !< scratch for permutations, n
+  end type particles_t
+
+contains
+
+  !> Allocates every array for n particles in dim dimensions and zeroes them.
+  subroutine particles_alloc(p, dim, n)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: dim, n
+    integer :: i
+
+    p%dim = dim
+    p%n = n
+    if (allocated(p%pos)) deallocate(p%pos, p%vel, p%rho, p%mass, p%press, p%sound, p%p_over_rho2, &
+        p%kind, p%id, p%acc, p%drho, p%xsph, p%visc_rate, p%pos_start, p%vel_start, p%rho_start, &
+        p%rwork, p%iwork)
+    allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%pos_start(dim, n), &
+             p%vel_start(dim, n))
+    allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
+             p%visc_rate(n), p%rho_start(n), p%rwork(dim * n))
+    allocate(p%kind(n), p%id(n), p%iwork(n))
+    p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%pos_start = 0; p%vel_start = 0
+    p%rho = 0; p%mass = 0; p%press = 0; p%sound = 0; p%p_over_rho2 = 0; p%drho = 0
+    p%visc_rate = 0; p%rho_start = 0; p%rwork = 0
+    p%kind = kind_fluid
+    p%id = [(i - 1, i = 1, n)]
+    p%iwork = 0
+  end subroutine particles_alloc
+
+  !> Reorders every per-particle array in place: new(k) = old(order(k)).
+  subroutine particles_permute(p, order)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: order(:)
+
+    call permute_vector(p%pos)
+    call permute_vector(p%vel)
+    call permute_vector(p%acc)
+    call permute_vector(p%xsph)
+    call permute_vector(p%pos_start)
+    call permute_vector(p%vel_start)
+    call permute_scalar(p%rho)
+    call permute_scalar(p%mass)
+    call permute_scalar(p%press)
+    call permute_scalar(p%sound)
+    call permute_scalar(p%p_over_rho2)
+    call permute_scalar(p%drho)
+    call permute_scalar(p%visc_rate)
+    call permute_scalar(p%rho_start)
+    call permute_int(p%kind)
+    call permute_int(p%id)
+
+  contains
+
+    subroutine permute_vector(a)
+      real(wp), intent(inout) :: a(:,:)
+      integer :: k, d, m
+      m = size(a, 1)
+      do k = 1, p%n
+        do d = 1, m
+          p%rwork(d + m * (k - 1)) = a(d, order(k))
+        end do
+      end do
+      do k = 1, p%n
+        do d = 1, m
+          a(d, k) = p%rwork(d + m * (k - 1))
+        end do
+      end do
+    end subroutine permute_vector
+
+    subroutine permute_scalar(a)
+      real(wp), intent(inout) :: a(:)
+      integer :: k
+      do k = 1, p%n
+        p%rwork(k) = a(order(k))
+      end do
+      a(1:p%n) = p%rwork(1:p%n)
+    end subroutine permute_scalar
+
+    subroutine permute_int(a)
+      integer, intent(inout) :: a(:)
+      integer :: k
+      do k = 1, p%n
+        p%iwork(k) = a(order(k))
+      end do
+      a(1:p%n) = p%iwork(1:p%n)
+    end subroutine permute_int
+  end subroutine particles_permute
+
+end module sph_particles

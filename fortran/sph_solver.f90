@@ -1,0 +1,291 @@
+!> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
+module sph_solver
+  use sph_kinds, only: wp, max_dim, errmsg_len
+  use sph_options, only: options_t, options_validate, visc_laminar, integrator_symplectic
+  use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
+  use sph_kernels, only: kernel_t, kernel_init
+  use sph_eos, only: eos_t, eos_init, eos_update
+  use sph_neighbours, only: grid_t, grid_init, grid_bin
+  use sph_forces, only: pair_params_t, forces_compute
+  use sph_density_filter, only: shepard_filter
+  use sph_boundaries, only: boundary_update_due, domain_wrap_periodic
+  use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final
+  use sph_timestep, only: timestep_limit
+  implicit none
+  private
+  public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
+
+  !> Everything a run needs; options and particles are filled from Python before solver_setup.
+  type solver_t
+    type(options_t) :: opt
+    type(particles_t) :: particles
+    type(kernel_t) :: kernel
+    type(grid_t) :: grid
+    type(eos_t) :: eos
+    type(pair_params_t) :: pair
+    real(wp) :: time = 0.0_wp      !< simulated time [s]
+    real(wp) :: dt = 0.0_wp        !< step to be taken next [s]
+    real(wp) :: dt_last = 0.0_wp   !< step taken last [s]
+    integer :: step = 0            !< steps taken
+    integer :: ready = 0           !< 1 after a successful solver_setup
+  end type solver_t
+
+contains
+
+  !> Allocates storage for n particles in dim dimensions (invalidates earlier array views).
+  subroutine solver_resize(s, dim, n, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(in) :: dim, n
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    ierr = 0
+    errmsg = ''
+    if (dim < 2 .or. dim > 3) then
+      ierr = 1; write (errmsg, '(a,i0,a)') 'invalid dim = ', dim, ': must be 2 or 3'; return
+    end if
+    if (n < 1 .or. n > 200000000) then
+      ierr = 1; write (errmsg, '(a,i0,a)') 'invalid particle count n = ', n, ': must lie in [1, 2e8]'; return
+    end if
+    call particles_alloc(s%particles, dim, n)
+    s%opt%dim = dim
+    s%ready = 0
+  end subroutine solver_resize
+
+  !> Validates options and particles, builds kernel, equation of state and grid.
+  subroutine solver_setup(s, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: i, d, nfluid
+
+    s%ready = 0
+    call options_validate(s%opt, ierr, errmsg)
+    if (ierr /= 0) return
+    associate (p => s%particles, opt => s%opt)
+      if (p%n < 1 .or. p%dim /= opt%dim) then
+        ierr = 1
+        write (errmsg, '(a,i0,a,i0,a)') 'particles have dim = ', p%dim, ' but options dim = ', opt%dim, &
+          ': call resize with the options dimension first'
+        return
+      end if
+      nfluid = 0
+      do i = 1, p%n
+        if (p%kind(i) /= kind_fluid .and. p%kind(i) /= kind_boundary) then
+          ierr = 1; write (errmsg, '(a,i0,a,i0,a)') 'particle ', p%id(i), ' has kind = ', p%kind(i), &
+            ': must be 0 (fluid) or 1 (boundary)'; return
+        end if
+        if (p%kind(i) == kind_fluid) nfluid = nfluid + 1
+        if (.not. (p%mass(i) > 0.0_wp) .or. .not. (p%rho(i) > 0.0_wp)) then
+          ierr = 1; write (errmsg, '(a,i0,a,es12.5,a,es12.5,a)') 'particle ', p%id(i), ' has mass = ', p%mass(i), &
+            ' and rho = ', p%rho(i), ': both must be > 0'; return
+        end if
+        do d = 1, opt%dim
+          if (opt%periodic(d) == 1) cycle
+          if (.not. (p%pos(d, i) >= opt%domain_min(d) .and. p%pos(d, i) <= opt%domain_max(d))) then
+            ierr = 1; write (errmsg, '(a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'particle ', p%id(i), &
+              ' lies outside the domain on axis ', d, ': position ', p%pos(d, i), ' not in [', &
+              opt%domain_min(d), ', ', opt%domain_max(d), ']'; return
+          end if
+        end do
+      end do
+      if (nfluid == 0) then
+        ierr = 1; errmsg = 'no fluid particles: at least one particle must have kind 0 (fluid)'; return
+      end if
+      call kernel_init(s%kernel, opt%kernel, opt%dim, opt%h, ierr, errmsg)
+      if (ierr /= 0) return
+      call eos_init(s%eos, opt%rho0, opt%c0)
+      call grid_init(s%grid, opt, p%n, ierr, errmsg)
+      if (ierr /= 0) return
+      s%pair%eta2 = (0.1_wp * opt%h)**2
+      s%pair%alpha = opt%alpha
+      s%pair%nu0 = opt%nu0
+      call domain_wrap_periodic(p, opt%periodic, opt%domain_min, opt%domain_max)
+      call eos_update(s%eos, p)
+      p%vel(:, 1:p%n) = merge(p%vel(:, 1:p%n), 0.0_wp, spread(p%kind(1:p%n) == kind_fluid, 1, opt%dim))
+    end associate
+    s%dt = s%opt%dt
+    s%ready = 1
+  end subroutine solver_setup
+
+  !> One force evaluation: wrap, sort by cell, pair loop, body force and boundary rates.
+  subroutine solver_stage(s)
+    type(solver_t), intent(inout) :: s
+    integer :: visc
+    call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
+    call grid_bin(s%grid, s%particles)
+    visc = s%opt%viscosity
+    call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
+    call add_body_force(s%particles, s%opt%gravity)
+  end subroutine solver_stage
+
+  !> Adds the body force to fluid accelerations; boundary particles do not move.
+  subroutine add_body_force(p, gravity)
+    type(particles_t), intent(inout) :: p
+    real(wp), intent(in) :: gravity(max_dim)
+    integer :: i
+    !$omp parallel do default(none) shared(p, gravity) private(i)
+    do i = 1, p%n
+      if (p%kind(i) == kind_fluid) then
+        p%acc(:, i) = p%acc(:, i) + gravity(1:p%dim)
+      else
+        p%acc(:, i) = 0.0_wp
+        p%xsph(:, i) = 0.0_wp
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine add_body_force
+
+  !> One time step of the selected integrator, then the density filter and the health check.
+  subroutine solver_step(s, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    real(wp) :: dt, dt_next, rho_floor, nu_dt
+    logical :: bnd
+
+    ierr = 0
+    errmsg = ''
+    if (s%ready /= 1) then
+      ierr = 1; errmsg = 'the solver is not set up: call setup after setting options and particles'; return
+    end if
+    dt = s%dt
+    bnd = boundary_update_due(s%step + 1, s%opt%boundary_update_interval)
+    rho_floor = -huge(1.0_wp)
+    if (s%opt%boundary_density_clip == 1) rho_floor = s%opt%rho0
+    nu_dt = 0.0_wp
+    if (s%opt%viscosity == visc_laminar) nu_dt = s%opt%nu0
+
+    call solver_stage(s)
+    dt_next = huge(1.0_wp)
+    if (s%opt%variable_dt == 1) dt_next = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
+    call integrator_save_start(s%particles)
+    call integrator_linear_update(s%particles, 0.5_wp * dt, s%opt%xsph_eps, bnd, rho_floor)
+    call eos_update(s%eos, s%particles)
+
+    call solver_stage(s)
+    if (s%opt%integrator == integrator_symplectic) then
+      call integrator_symplectic_final(s%particles, dt, bnd, rho_floor)
+    else
+      call integrator_linear_update(s%particles, dt, s%opt%xsph_eps, bnd, rho_floor)
+    end if
+    call eos_update(s%eos, s%particles)
+    if (s%opt%variable_dt == 1) dt_next = min(dt_next, timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt))
+
+    s%step = s%step + 1
+    s%time = s%time + dt
+    s%dt_last = dt
+    if (s%opt%variable_dt == 1) s%dt = dt_next
+
+    if (s%opt%shepard_interval > 0) then
+      if (mod(s%step, s%opt%shepard_interval) == 0) then
+        call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
+        call grid_bin(s%grid, s%particles)
+        call shepard_filter(s%particles, s%grid, s%kernel)
+        call eos_update(s%eos, s%particles)
+      end if
+    end if
+    call solver_check(s, ierr, errmsg)
+  end subroutine solver_step
+
+  !> Steps until time >= t_end or max_steps steps were taken; stops at the first error.
+  subroutine solver_advance(s, t_end, max_steps, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    real(wp), intent(in) :: t_end
+    integer, intent(in) :: max_steps
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: k
+    ierr = 0
+    errmsg = ''
+    do k = 1, max_steps
+      ! a relative tolerance keeps fixed-step runs from taking one extra step to round-off
+      if (s%time >= t_end - 1.0e-9_wp * s%dt) exit
+      call solver_step(s, ierr, errmsg)
+      if (ierr /= 0) return
+    end do
+  end subroutine solver_advance
+
+  !> Stops a blown-up run: non-finite values, densities outside the window, particles
+  !> outside the domain. Names the step, time, worst particle (0-based id) and quantity.
+  subroutine solver_check(s, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: i, d, worst, worst_axis
+    real(wp) :: lo, hi, dev, worst_dev, v2
+    character(len=8) :: kname
+
+    ierr = 0
+    errmsg = ''
+    associate (p => s%particles, opt => s%opt)
+      ! non-finite state (the smallest id, for a reproducible message)
+      worst = 0
+      do i = 1, p%n
+        v2 = sum(p%pos(:, i)**2) + sum(p%vel(:, i)**2) + p%rho(i)
+        if (.not. (abs(v2) <= huge(1.0_wp))) then
+          if (worst == 0) then
+            worst = i
+          else if (p%id(i) < p%id(worst)) then
+            worst = i
+          end if
+        end if
+      end do
+      if (worst > 0) then
+        ierr = 2
+        write (errmsg, '(a,i0,a,es12.5,a,i0,a)') 'blow-up at step ', s%step, ', t = ', s%time, &
+          ' s: particle ', p%id(worst), ' has a non-finite position, velocity or density (NaN or Inf)'
+        return
+      end if
+      ! density window
+      lo = opt%rho_min_ratio * opt%rho0
+      hi = opt%rho_max_ratio * opt%rho0
+      worst = 0
+      worst_dev = 0.0_wp
+      do i = 1, p%n
+        dev = max(lo - p%rho(i), p%rho(i) - hi)
+        if (dev > worst_dev) then
+          worst_dev = dev
+          worst = i
+        end if
+      end do
+      if (worst > 0) then
+        ierr = 3
+        kname = 'fluid'
+        if (p%kind(worst) == kind_boundary) kname = 'boundary'
+        write (errmsg, '(a,i0,a,es12.5,a,i0,a,a,a,es12.5,a,es12.5,a,es12.5,a)') 'blow-up at step ', s%step, &
+          ', t = ', s%time, ' s: density of particle ', p%id(worst), ' (', trim(kname), ') = ', p%rho(worst), &
+          ' is outside the window [', lo, ', ', hi, '] set by rho_min_ratio, rho_max_ratio'
+        return
+      end if
+      ! domain limits on non-periodic axes
+      worst = 0
+      worst_axis = 0
+      worst_dev = 0.0_wp
+      do i = 1, p%n
+        do d = 1, opt%dim
+          if (opt%periodic(d) == 1) cycle
+          dev = max(opt%domain_min(d) - p%pos(d, i), p%pos(d, i) - opt%domain_max(d))
+          if (dev > worst_dev) then
+            worst_dev = dev
+            worst = i
+            worst_axis = d
+          end if
+        end do
+      end do
+      if (worst > 0) then
+        ierr = 4
+        write (errmsg, '(a,i0,a,es12.5,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'particle left the domain at step ', &
+          s%step, ', t = ', s%time, ' s: particle ', p%id(worst), ' on axis ', worst_axis, ' at ', &
+          p%pos(worst_axis, worst), ' outside [', opt%domain_min(worst_axis), ', ', opt%domain_max(worst_axis), &
+          '] (enlarge domain_min/domain_max)'
+        return
+      end if
+      if (opt%variable_dt == 1 .and. s%dt < opt%dt_min) then
+        ierr = 5
+        write (errmsg, '(a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'time step collapsed at step ', s%step, ', t = ', &
+          s%time, ' s: dt = ', s%dt, ' below dt_min = ', opt%dt_min, ' (the flow is blowing up)'
+      end if
+    end associate
+  end subroutine solver_check
+
+end module sph_solver

@@ -1,0 +1,40 @@
+!> Variable time step (Monaghan & Kos 1999), with a viscous limit for laminar viscosity:
+!>   dt_f  = sqrt(h / max_i |a_i|)                  (force, gravity included)
+!>   dt_cv = h / (max_i c_i + h max_ij r.v/(r^2+eta^2))   (sound speed and viscous diffusion)
+!>   dt    = min(cfl min(dt_f, dt_cv), 0.125 h^2 / nu0)
+module sph_timestep
+  use sph_kinds, only: wp
+  use sph_particles, only: particles_t, kind_fluid
+  implicit none
+  private
+  public :: timestep_limit
+
+contains
+
+  !> The stable time step for the current rates of the fluid particles.
+  function timestep_limit(p, h, cfl, nu0) result(dt)
+    type(particles_t), intent(in) :: p
+    real(wp), intent(in) :: h, cfl, nu0
+    real(wp) :: dt
+    real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv
+    integer :: i
+
+    acc_max2 = 0.0_wp
+    c_max = 0.0_wp
+    visc_max = 0.0_wp
+    !$omp parallel do default(none) shared(p) private(i) reduction(max: acc_max2, c_max, visc_max)
+    do i = 1, p%n
+      if (p%kind(i) /= kind_fluid) cycle
+      acc_max2 = max(acc_max2, sum(p%acc(:, i)**2))
+      c_max = max(c_max, p%sound(i))
+      visc_max = max(visc_max, p%visc_rate(i))
+    end do
+    !$omp end parallel do
+    dt_f = huge(1.0_wp)
+    if (acc_max2 > 0.0_wp) dt_f = sqrt(h / sqrt(acc_max2))
+    dt_cv = h / (c_max + h * visc_max)
+    dt = cfl * min(dt_f, dt_cv)
+    if (nu0 > 0.0_wp) dt = min(dt, 0.125_wp * h * h / nu0)
+  end function timestep_limit
+
+end module sph_timestep

@@ -1,0 +1,93 @@
+project('sphysics_rough', 'c', 'fortran',
+  version: '0.1.0',
+  meson_version: '>= 1.1',
+  default_options: ['buildtype=release', 'optimization=3', 'warning_level=1'])
+
+py = import('python').find_installation(pure: false)
+py_dep = py.dependency()
+omp_dep = dependency('openmp', language: 'fortran')
+
+incdir_numpy = run_command(py, ['-c', 'import numpy; print(numpy.get_include())'], check: true).stdout().strip()
+incdir_f2py = run_command(py, ['-c', 'import numpy.f2py; print(numpy.f2py.get_include())'], check: true).stdout().strip()
+np_dep = declare_dependency(compile_args: ['-I' + incdir_numpy, '-I' + incdir_f2py])
+fortranobject_c = incdir_f2py / 'fortranobject.c'
+
+# The core, in dependency order. Include files (*.inc) hold the specialised loop bodies.
+core_names = [
+  'sph_kinds.f90', 'sph_options.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
+  'sph_neighbours.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_boundaries.f90',
+  'sph_timestep.f90', 'sph_integrators.f90', 'sph_solver.f90', 'sph_api.f90',
+]
+core_src = []
+foreach n : core_names
+  core_src += files('fortran' / n)
+endforeach
+
+fortran_flags = ['-fno-fast-math']
+core_lib = static_library('sphcore', core_src,
+  dependencies: [omp_dep],
+  fortran_args: fortran_flags,
+  override_options: ['fortran_std=f2008'],
+  pic: true)
+
+# f90wrap wraps only the facade and the types it exposes.
+wrapped_names = ['sph_options.f90', 'sph_particles.f90', 'sph_solver.f90', 'sph_api.f90']
+wrapped_src = []
+shim_names = []
+shim_install = []
+foreach n : wrapped_names
+  wrapped_src += files('fortran' / n)
+  shim_names += 'f90wrap_' + n
+  shim_install += false
+endforeach
+
+f90wrap_out = custom_target('f90wrap',
+  input: wrapped_src,
+  output: shim_names + ['core.py'],
+  command: [py, files('tools/run_f90wrap.py'), '@OUTDIR@', '@OUTPUT@', '--',
+            '-m', 'core', '-k', files('fortran/kind_map'),
+            '--f90-mod-name', 'sphysics_rough._core',
+            '--auto-raise-error', 'ierr,errmsg',
+            '--skip-types', 'kernel_t', 'grid_t', 'eos_t', 'pair_params_t',
+            '--only', 'api_resize', 'api_setup', 'api_advance', 'api_diagnostics', 'api_kernel_eval',
+            'api_set_num_threads', 'api_max_threads',
+            '--', '@INPUT@'],
+  install: true,
+  install_dir: shim_install + [py.get_install_dir() / 'sphysics_rough'])
+
+shims = []
+foreach i : range(shim_names.length())
+  shims += f90wrap_out[i]
+endforeach
+
+f2py_out = custom_target('f2py',
+  input: shims,
+  output: ['_coremodule.c', '_core-f2pywrappers.f'],
+  command: [py, '-m', 'f90wrap', '--f2py-f90wrap', '@INPUT@', '-m', '_core', '--lower',
+            '--build-dir', '@OUTDIR@'])
+
+py.extension_module('_core',
+  [shims, f2py_out, fortranobject_c],
+  link_whole: core_lib,
+  dependencies: [py_dep, np_dep, omp_dep],
+  link_language: 'fortran',
+  subdir: 'sphysics_rough',
+  install: true)
+
+py.install_sources(
+  'python/sphysics_rough/__init__.py',
+  'python/sphysics_rough/__main__.py',
+  'python/sphysics_rough/config.py',
+  'python/sphysics_rough/geometry.py',
+  'python/sphysics_rough/simulation.py',
+  'python/sphysics_rough/io.py',
+  'python/sphysics_rough/plotting.py',
+  'python/sphysics_rough/case.py',
+  'python/sphysics_rough/_binding.py',
+  subdir: 'sphysics_rough')
+
+install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')
+
+# Pure-Fortran unit tests (built on demand by `meson test`).
+test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
+  link_with: core_lib, dependencies: [omp_dep], build_by_default: false))
