@@ -3,12 +3,19 @@
 !> Boundary particles obey continuity and the equation of state but never move. Their
 !> density is integrated only on every `interval`-th step (upstream SPHysics' ndt_DBCPerform)
 !> and, optionally, clipped from below at rho0 so walls never suck fluid in.
+!> With the no-slip option, viscous terms see each wall particle moving at minus the
+!> kernel average of the nearby fluid velocity (Adami, Hu & Adams 2012), which puts the
+!> zero-velocity point at the wall surface; plain DBC (wall particles at rest) lets the
+!> fluid slip by about half a particle spacing.
 module sph_boundaries
   use sph_kinds, only: wp, max_dim
-  use sph_particles, only: particles_t
+  use sph_options, only: kernel_cubic, kernel_wendland
+  use sph_particles, only: particles_t, kind_fluid
+  use sph_kernels, only: kernel_t
+  use sph_neighbours, only: grid_t, grid_cell_coords
   implicit none
   private
-  public :: boundary_update_due, domain_wrap_periodic
+  public :: boundary_update_due, domain_wrap_periodic, boundary_wall_velocity
 
 contains
 
@@ -37,5 +44,54 @@ contains
       end do
     end do
   end subroutine domain_wrap_periodic
+
+  !> vel_visc: fluid velocity for fluid particles; for walls the no-slip ghost velocity
+  !> (no_slip = .true.) or zero (plain dynamic boundary).
+  subroutine boundary_wall_velocity(p, g, ker, no_slip)
+    type(particles_t), intent(inout) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    logical, intent(in) :: no_slip
+    integer :: i
+
+    if (.not. no_slip) then
+      do i = 1, p%n
+        if (p%kind(i) == kind_fluid) then
+          p%vel_visc(:, i) = p%vel(:, i)
+        else
+          p%vel_visc(:, i) = 0.0_wp
+        end if
+      end do
+      return
+    end if
+    if (p%dim == 2 .and. ker%kind == kernel_cubic) &
+      call wall_velocity_2d_cubic(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
+    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
+      call wall_velocity_2d_wendland(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
+    if (p%dim == 3 .and. ker%kind == kernel_cubic) &
+      call wall_velocity_3d_cubic(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
+    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
+      call wall_velocity_3d_wendland(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
+  end subroutine boundary_wall_velocity
+
+  subroutine wall_velocity_2d_cubic(n, pos, vel, kind, g, ker, vel_visc)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
+    include 'sph_wall_velocity_body.inc'
+  end subroutine wall_velocity_2d_cubic
+
+  subroutine wall_velocity_2d_wendland(n, pos, vel, kind, g, ker, vel_visc)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
+    include 'sph_wall_velocity_body.inc'
+  end subroutine wall_velocity_2d_wendland
+
+  subroutine wall_velocity_3d_cubic(n, pos, vel, kind, g, ker, vel_visc)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
+    include 'sph_wall_velocity_body.inc'
+  end subroutine wall_velocity_3d_cubic
+
+  subroutine wall_velocity_3d_wendland(n, pos, vel, kind, g, ker, vel_visc)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
+    include 'sph_wall_velocity_body.inc'
+  end subroutine wall_velocity_3d_wendland
 
 end module sph_boundaries

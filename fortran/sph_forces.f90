@@ -35,69 +35,76 @@ contains
 
     ndim = p%dim
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
-      call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
-      call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
-      call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
-      call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
-      call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
-      call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
-      call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
-      call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%rho, p%mass, p%p_over_rho2, p%sound, p%kind, g, ker, prm, &
-                  p%acc, p%drho, p%xsph, p%visc_rate)
+      call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
   end subroutine forces_compute
 
-  subroutine rates_2d_cubic_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_2d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_artificial
 
-  subroutine rates_2d_cubic_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_2d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_laminar
 
-  subroutine rates_2d_wendland_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_2d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_artificial
 
-  subroutine rates_2d_wendland_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_2d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_laminar
 
-  subroutine rates_3d_cubic_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_3d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_artificial
 
-  subroutine rates_3d_cubic_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_3d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_laminar
 
-  subroutine rates_3d_wendland_artificial(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_3d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_artificial
 
-  subroutine rates_3d_wendland_laminar(n, pos, vel, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate)
+  subroutine rates_3d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  acc, drho, xsph, visc_rate)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_laminar
-
 end module sph_forces

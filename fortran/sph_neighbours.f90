@@ -6,7 +6,7 @@
 module sph_neighbours
   use sph_kinds, only: wp, max_dim, errmsg_len
   use sph_options, only: options_t
-  use sph_particles, only: particles_t, particles_permute
+  use sph_particles, only: particles_t, particles_permute, kind_fluid
   implicit none
   private
   public :: grid_t, grid_init, grid_bin, grid_cell_coords
@@ -23,6 +23,8 @@ module sph_neighbours
     integer, allocatable :: cell_start(:)   !< (ncell + 1) first sorted index of each cell
     integer, allocatable :: cell_of(:)      !< cell of each particle (scratch)
     integer, allocatable :: order(:)        !< sorting permutation (scratch)
+    integer, allocatable :: fluid_count(:)  !< fluid particles per cell
+    integer, allocatable :: fluid_near(:)   !< 1 if the cell or a neighbour cell holds fluid
   end type grid_t
 
 contains
@@ -64,7 +66,7 @@ contains
       return
     end if
     g%ncell = product(g%nc(1:opt%dim))
-    allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n))
+    allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n), g%fluid_count(g%ncell), g%fluid_near(g%ncell))
   end subroutine grid_init
 
   !> Integer cell coordinates (0-based, clamped to the grid) of position x.
@@ -109,6 +111,59 @@ contains
     end do
     g%cell_start(1) = 1
     call particles_permute(p, g%order)
+    call mark_fluid_cells(g, p)
   end subroutine grid_bin
+
+  !> fluid_near(c) = 1 where cell c or one of its neighbours holds fluid, so boundary
+  !> particles far from the fluid skip their neighbour sweep.
+  subroutine mark_fluid_cells(g, p)
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(in) :: p
+    integer :: i, c, ix, iy, iz, ox, oy, oz, jx, jy, jz, lo(max_dim), hi(max_dim)
+
+    g%fluid_count = 0
+    do i = 1, p%n
+      if (p%kind(i) == kind_fluid) g%fluid_count(g%cell_of(g%order(i))) = &
+        g%fluid_count(g%cell_of(g%order(i))) + 1
+    end do
+    lo = 0
+    hi = 0
+    lo(1:g%dim) = -1
+    hi(1:g%dim) = 1
+    g%fluid_near = 0
+    do iz = 0, g%nc(3) - 1
+      do iy = 0, g%nc(2) - 1
+        do ix = 0, g%nc(1) - 1
+          c = 1 + ix + g%nc(1) * (iy + g%nc(2) * iz)
+          if (g%fluid_count(c) == 0) cycle
+          do oz = lo(3), hi(3)
+            jz = wrap(iz + oz, 3)
+            if (jz < 0) cycle
+            do oy = lo(2), hi(2)
+              jy = wrap(iy + oy, 2)
+              if (jy < 0) cycle
+              do ox = lo(1), hi(1)
+                jx = wrap(ix + ox, 1)
+                if (jx < 0) cycle
+                g%fluid_near(1 + jx + g%nc(1) * (jy + g%nc(2) * jz)) = 1
+              end do
+            end do
+          end do
+        end do
+      end do
+    end do
+
+  contains
+
+    !> Cell index along axis d with periodic wrap; -1 outside a non-periodic grid.
+    integer function wrap(k, d)
+      integer, intent(in) :: k, d
+      wrap = k
+      if (k < 0 .or. k >= g%nc(d)) then
+        wrap = -1
+        if (g%periodic(d) == 1) wrap = modulo(k, g%nc(d))
+      end if
+    end function wrap
+  end subroutine mark_fluid_cells
 
 end module sph_neighbours

@@ -40,6 +40,7 @@ module sph_options
     real(wp) :: dt_min = 1.0e-9_wp          !< a smaller variable step stops the run [s]
     integer :: boundary_update_interval = 1 !< dynamic boundary density updated every N steps
     integer :: boundary_density_clip = 1    !< 1: boundary density never below rho0
+    integer :: wall_no_slip = 1             !< 1: viscous terms see the no-slip ghost wall velocity
     integer :: shepard_interval = 0         !< Shepard density filter every N steps (0: off)
     real(wp) :: rho_min_ratio = 0.8_wp      !< a density below rho_min_ratio*rho0 stops the run
     real(wp) :: rho_max_ratio = 1.25_wp     !< a density above rho_max_ratio*rho0 stops the run
@@ -124,6 +125,9 @@ contains
     end if
     if (opt%boundary_density_clip /= 0 .and. opt%boundary_density_clip /= 1) then
       call fail_int('boundary_density_clip', opt%boundary_density_clip, 'must be 0 or 1'); return
+    end if
+    if (opt%wall_no_slip /= 0 .and. opt%wall_no_slip /= 1) then
+      call fail_int('wall_no_slip', opt%wall_no_slip, 'must be 0 or 1'); return
     end if
     if (opt%shepard_interval < 0) then
       call fail_int('shepard_interval', opt%shepard_interval, 'must be >= 0 (0 = off)'); return

@@ -29,6 +29,7 @@ module sph_particles
     real(wp), allocatable :: acc(:,:)        !< d vel / dt of the last force evaluation
     real(wp), allocatable :: drho(:)         !< d rho / dt of the last force evaluation
     real(wp), allocatable :: xsph(:,:)       !< XSPH velocity correction (without eps)
+    real(wp), allocatable :: vel_visc(:,:)   !< velocity seen by viscous terms (wall ghost velocity)
     real(wp), allocatable :: visc_rate(:)    !< max over pairs of r.v/(r^2+eta^2), for the time step
     real(wp), allocatable :: pos_start(:,:)  !< state at the start of the step
     real(wp), allocatable :: vel_start(:,:)
@@ -48,14 +49,14 @@ contains
     p%dim = dim
     p%n = n
     if (allocated(p%pos)) deallocate(p%pos, p%vel, p%rho, p%mass, p%press, p%sound, p%p_over_rho2, &
-        p%kind, p%id, p%acc, p%drho, p%xsph, p%visc_rate, p%pos_start, p%vel_start, p%rho_start, &
+        p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%visc_rate, p%pos_start, p%vel_start, p%rho_start, &
         p%rwork, p%iwork)
-    allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%pos_start(dim, n), &
+    allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
              p%vel_start(dim, n))
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
              p%visc_rate(n), p%rho_start(n), p%rwork(dim * n))
     allocate(p%kind(n), p%id(n), p%iwork(n))
-    p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%pos_start = 0; p%vel_start = 0
+    p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%vel_visc = 0; p%pos_start = 0; p%vel_start = 0
     p%rho = 0; p%mass = 0; p%press = 0; p%sound = 0; p%p_over_rho2 = 0; p%drho = 0
     p%visc_rate = 0; p%rho_start = 0; p%rwork = 0
     p%kind = kind_fluid
@@ -72,6 +73,7 @@ contains
     call permute_vector(p%vel)
     call permute_vector(p%acc)
     call permute_vector(p%xsph)
+    call permute_vector(p%vel_visc)
     call permute_vector(p%pos_start)
     call permute_vector(p%vel_start)
     call permute_scalar(p%rho)

@@ -7,13 +7,14 @@ type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 real(wp), intent(out) :: rho_new(n)
 
-integer :: i, j, cell, o1, o2, o3, ic(max_dim), jc(max_dim), nb(max_dim)
-real(wp) :: xi(ndim), dr(ndim), shift(max_dim), r2, r, q, w, f, kq_t, kq_t3, num, den
+integer :: i, j, cell, o2, o3, seg, nseg, seg_lo(2), seg_hi(2), ic(max_dim), jc(max_dim), nb(max_dim)
+real(wp) :: seg_shift(2), xi(ndim), dr(ndim), shift(max_dim), r2, r, q, w, f, kq_t, kq_t3, num, den
 
 nb = 0
 nb(1:ndim) = 1
 !$omp parallel do default(none) schedule(static) shared(n, pos, rho, mass, kind, g, ker, rho_new, nb) &
-!$omp   private(i, j, cell, o1, o2, o3, ic, jc, xi, dr, shift, r2, r, q, w, f, kq_t, kq_t3, num, den)
+!$omp   private(i, j, cell, o2, o3, seg, nseg, seg_lo, seg_hi, seg_shift, &
+!$omp           ic, jc, xi, dr, shift, r2, r, q, w, f, kq_t, kq_t3, num, den)
 do i = 1, n
   if (kind(i) /= kind_fluid) then
     rho_new(i) = rho(i)

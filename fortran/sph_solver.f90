@@ -8,7 +8,7 @@ module sph_solver
   use sph_neighbours, only: grid_t, grid_init, grid_bin
   use sph_forces, only: pair_params_t, forces_compute
   use sph_density_filter, only: shepard_filter
-  use sph_boundaries, only: boundary_update_due, domain_wrap_periodic
+  use sph_boundaries, only: boundary_update_due, domain_wrap_periodic, boundary_wall_velocity
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final
   use sph_timestep, only: timestep_limit
   implicit none
@@ -113,6 +113,7 @@ contains
     integer :: visc
     call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
     call grid_bin(s%grid, s%particles)
+    call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1)
     visc = s%opt%viscosity
     call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
     call add_body_force(s%particles, s%opt%gravity)

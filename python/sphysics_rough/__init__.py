@@ -1,1 +1,12 @@
+"""sphysics_rough: weakly compressible SPH for turbulent open-channel flow over rough beds.
 
+A modern-Fortran core (OpenMP) wrapped with f90wrap; this package writes cases, runs them
+and reads the HDF5 results into pandas.
+"""
+from ._binding import SimulationError, kernel_eval, max_threads, set_num_threads
+from .config import CaseConfig
+from .simulation import Simulation
+
+__version__ = "0.1.0"
+__all__ = ["CaseConfig", "Simulation", "SimulationError", "kernel_eval", "max_threads",
+           "set_num_threads", "__version__"]

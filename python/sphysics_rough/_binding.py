@@ -1,1 +1,107 @@
+"""The one place that touches the f90wrap-generated module.
 
+Names of options map to the Fortran enumerations here; everything else in the package
+talks to the core through :class:`CoreSolver`. Views returned by :meth:`CoreSolver.view`
+are zero-copy (float64, Fortran order) and stay valid while the solver lives and no
+resize happens; copy them to keep data.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from . import core as _core
+
+KERNEL_CODES = {"cubic": 1, "wendland": 2}
+VISCOSITY_CODES = {"artificial": 1, "laminar": 2}
+INTEGRATOR_CODES = {"predictor_corrector": 1, "symplectic": 2}
+N_DIAGNOSTICS = 12
+DIAGNOSTIC_NAMES = ("mass", "kinetic_energy", "potential_energy", "momentum_x", "momentum_y",
+                    "momentum_z", "max_speed", "rho_min", "rho_max", "n_fluid", "boundary_mass",
+                    "max_acceleration")
+
+
+class SimulationError(RuntimeError):
+    """A run stopped: blow-up, density outside its window, particle out of the domain."""
+
+
+def _api():
+    return _core.sph_api
+
+
+class CoreSolver:
+    """Owns one Fortran solver_t; the Python object keeps it (and its views) alive."""
+
+    def __init__(self) -> None:
+        self._s = _core.Sph_Solver.solver_t()
+
+    # -- storage ------------------------------------------------------------------------
+    def resize(self, dim: int, n: int) -> None:
+        _api().api_resize(self._s, int(dim), int(n))
+
+    def view(self, name: str) -> np.ndarray:
+        """Zero-copy numpy view of a particle array (vectors are (dim, n))."""
+        return getattr(self._s.particles, name)
+
+    @property
+    def options(self):
+        return self._s.opt
+
+    # -- running ------------------------------------------------------------------------
+    def setup(self) -> None:
+        try:
+            _api().api_setup(self._s)
+        except RuntimeError as exc:
+            raise ValueError(str(exc).strip()) from None
+
+    def advance(self, t_end: float, max_steps: int) -> None:
+        try:
+            _api().api_advance(self._s, float(t_end), int(max_steps))
+        except RuntimeError as exc:
+            raise SimulationError(str(exc).strip()) from None
+
+    def diagnostics(self) -> dict[str, float]:
+        out = np.zeros(N_DIAGNOSTICS, dtype=np.float64, order="F")
+        _api().api_diagnostics(self._s, out)
+        return dict(zip(DIAGNOSTIC_NAMES, out.tolist()))
+
+    @property
+    def time(self) -> float:
+        return float(self._s.time)
+
+    @property
+    def step(self) -> int:
+        return int(self._s.step)
+
+    @property
+    def dt(self) -> float:
+        return float(self._s.dt)
+
+    @property
+    def dt_last(self) -> float:
+        return float(self._s.dt_last)
+
+
+def kernel_eval(kernel: str, dim: int, h: float, r) -> tuple[np.ndarray, np.ndarray]:
+    """W(r) and F(r) = (1/r) dW/dr of a kernel, evaluated by the Fortran core."""
+    if kernel not in KERNEL_CODES:
+        raise ValueError(f"kernel = {kernel!r} is not allowed: must be one of {', '.join(KERNEL_CODES)}")
+    r = np.ascontiguousarray(r, dtype=np.float64)
+    w = np.zeros_like(r)
+    f = np.zeros_like(r)
+    try:
+        _api().api_kernel_eval(KERNEL_CODES[kernel], int(dim), float(h), r, w, f)
+    except RuntimeError as exc:
+        raise ValueError(str(exc).strip()) from None
+    return w, f
+
+
+def set_num_threads(n: int) -> None:
+    """OpenMP threads for the following calls (results do not depend on it)."""
+    try:
+        _api().api_set_num_threads(int(n))
+    except RuntimeError as exc:
+        raise ValueError(str(exc).strip()) from None
+
+
+def max_threads() -> int:
+    return int(_api().api_max_threads())

@@ -1,1 +1,322 @@
+"""Case configuration: validated dataclasses loaded from TOML files in ``cases/``.
 
+Every field declares its allowed range or choices once (``_field``); ``validate`` checks
+them all and raises ``ValueError`` naming the parameter, the value and the allowed range,
+before any computation starts.
+
+Axis convention (stated once, used everywhere): x is streamwise; the last axis is
+vertical (z) with gravity along -z when the bed is level; in 3D the middle axis is
+spanwise (y). A 2D run is the (x, z) plane.
+"""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+GRAVITY = 9.81
+
+KERNELS = ("cubic", "wendland")
+VISCOSITIES = ("artificial", "laminar")
+INTEGRATORS = ("predictor_corrector", "symplectic")
+GEOMETRIES = ("box_tank", "dambreak", "periodic_channel")
+LATTICES = ("sc", "bcc")
+
+
+def _field(default, *, lo=None, hi=None, lo_open=False, hi_open=False, choices=None, doc=""):
+    """A dataclass field with its allowed range (lo/hi) or allowed choices."""
+    meta = {"lo": lo, "hi": hi, "lo_open": lo_open, "hi_open": hi_open, "choices": choices, "doc": doc}
+    if isinstance(default, list):
+        return field(default_factory=lambda d=default: list(d), metadata=meta)
+    return field(default=default, metadata=meta)
+
+
+def _rule(meta) -> str:
+    if meta["choices"] is not None:
+        return "one of " + ", ".join(repr(c) for c in meta["choices"])
+    lo, hi = meta["lo"], meta["hi"]
+    left = "(" if meta["lo_open"] else "["
+    right = ")" if meta["hi_open"] else "]"
+    lo_s = "-inf" if lo is None else f"{lo:g}"
+    hi_s = "inf" if hi is None else f"{hi:g}"
+    if lo is None:
+        left = "("
+    if hi is None:
+        right = ")"
+    return f"in {left}{lo_s}, {hi_s}{right}"
+
+
+def _check_value(name: str, value, meta) -> None:
+    rule = _rule(meta)
+    if meta["choices"] is not None:
+        if value not in meta["choices"]:
+            raise ValueError(f"{name} = {value!r} is not allowed: must be {rule}")
+        return
+    values = value if isinstance(value, (list, tuple)) else [value]
+    for v in values:
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{name} = {value!r} must be a number {rule}")
+        if not math.isfinite(v):
+            raise ValueError(f"{name} = {value!r} must be finite, {rule}")
+        lo, hi = meta["lo"], meta["hi"]
+        bad = (lo is not None and (v < lo or (meta["lo_open"] and v == lo))) or (
+            hi is not None and (v > hi or (meta["hi_open"] and v == hi)))
+        if bad:
+            raise ValueError(f"{name} = {value!r} is out of range: must be {rule}")
+
+
+class _Section:
+    """Common validation of the declared ranges of a config section."""
+
+    _section = ""
+
+    def validate_fields(self) -> None:
+        for f in dataclasses.fields(self):
+            if f.metadata.get("lo") is None and f.metadata.get("hi") is None and f.metadata.get("choices") is None:
+                continue
+            _check_value(f"{self._section}.{f.name}", getattr(self, f.name), f.metadata)
+
+    @classmethod
+    def from_dict(cls, data: dict, where: str):
+        if not isinstance(data, dict):
+            raise ValueError(f"[{where}] must be a table, got {data!r}")
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(data) - names)
+        if unknown:
+            raise ValueError(f"unknown parameter(s) {', '.join(where + '.' + u for u in unknown)}: "
+                             f"valid names in [{where}] are {', '.join(sorted(names))}")
+        return cls(**data)
+
+
+@dataclass
+class GeometryConfig(_Section):
+    """The scene: which generator, its sizes [m] and the particle spacing."""
+
+    _section = "geometry"
+    type: str = _field("dambreak", choices=GEOMETRIES, doc="generator")
+    dx: float = _field(0.03, lo=1e-5, hi=1.0, lo_open=False, doc="particle spacing [m]")
+    lattice: str = _field("sc", choices=LATTICES, doc="sc: simple cubic; bcc: body-centred (as upstream Case1)")
+    boundary_layers: int = _field(3, lo=1, hi=10, doc="layers of dynamic boundary particles")
+    length: float = _field(4.0, lo=0.0, hi=1e3, lo_open=True, doc="tank or reach length along x [m]")
+    width: float = _field(0.0, lo=0.0, hi=1e3, doc="tank or channel width along y (3D only) [m]")
+    height: float = _field(4.0, lo=0.0, hi=1e3, lo_open=True, doc="height of the tank walls [m]")
+    fill_depth: float = _field(2.0, lo=0.0, hi=1e3, lo_open=True, doc="still-water depth / column height [m]")
+    column_length: float = _field(1.0, lo=0.0, hi=1e3, lo_open=True, doc="dam-break column length [m]")
+    column_width: float = _field(0.0, lo=0.0, hi=1e3, doc="dam-break column width along y (3D) [m]")
+    top_wall: bool = _field(False, doc="periodic channel: a wall at z = fill_depth (closed duct)")
+    periodic_y: bool = _field(False, doc="periodic channel (3D): periodic along y instead of side walls")
+    headroom: float = _field(0.0, lo=0.0, hi=1e3, doc="extra domain height above the walls [m]")
+
+
+@dataclass
+class PhysicsConfig(_Section):
+    """Kernel, equation of state, viscosity and body force."""
+
+    _section = "physics"
+    kernel: str = _field("wendland", choices=KERNELS)
+    h_coefficient: float = _field(0.92, lo=0.5, hi=1.5, doc="h = coefficient * sqrt(dim) * dx (upstream)")
+    viscosity: str = _field("artificial", choices=VISCOSITIES)
+    alpha: float = _field(0.3, lo=0.0, hi=10.0, doc="artificial viscosity coefficient")
+    nu0: float = _field(1.0e-6, lo=0.0, hi=1.0, doc="kinematic viscosity [m2/s]")
+    rho0: float = _field(1000.0, lo=1.0, hi=1e5, doc="reference density [kg/m3]")
+    sound_speed_coefficient: float = _field(10.0, lo=2.0, hi=500.0,
+                                            doc="c0 = coefficient * sqrt(g * h_swl)")
+    c0: float = _field(0.0, lo=0.0, hi=1e5, doc="speed of sound [m/s]; 0: from the coefficient")
+    h_swl: float = _field(0.0, lo=0.0, hi=1e3, doc="depth for c0 [m]; 0: the fill depth")
+    gravity: list = _field([0.0, -GRAVITY], lo=-1e3, hi=1e3, doc="body force per unit mass [m/s2]")
+    slope: float = _field(0.0, lo=0.0, hi=0.5, doc="bed slope S: gravity tilted by atan(S) along +x")
+    xsph_eps: float = _field(0.5, lo=0.0, hi=1.0)
+
+
+@dataclass
+class TimeConfig(_Section):
+    """Time stepping, output cadence and filters."""
+
+    _section = "time"
+    integrator: str = _field("predictor_corrector", choices=INTEGRATORS)
+    dt: float = _field(1.0e-4, lo=0.0, hi=1.0, lo_open=True, hi_open=True, doc="fixed or first step [s]")
+    variable_dt: bool = _field(False)
+    cfl: float = _field(0.2, lo=0.0, hi=1.0, lo_open=True)
+    end_time: float = _field(1.0, lo=0.0, hi=1e6, lo_open=True, doc="simulated time [s]")
+    output_every: float = _field(0.05, lo=0.0, hi=1e6, lo_open=True, doc="snapshot interval [s]")
+    shepard_every: int = _field(0, lo=0, hi=100000, doc="Shepard filter every N steps (0: off)")
+    boundary_update_interval: int = _field(1, lo=1, hi=1000)
+    boundary_density_clip: bool = _field(True)
+    wall_no_slip: bool = _field(True, doc="viscous terms see a no-slip ghost wall velocity (Adami 2012)")
+    rho_min_ratio: float = _field(0.8, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    rho_max_ratio: float = _field(1.25, lo=1.0, hi=10.0, lo_open=True, hi_open=True)
+
+
+@dataclass
+class CaseConfig:
+    """A complete case: name, dimension and the three sections."""
+
+    name: str = "case"
+    description: str = ""
+    dim: int = 2
+    geometry: GeometryConfig = field(default_factory=GeometryConfig)
+    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
+    time: TimeConfig = field(default_factory=TimeConfig)
+    quick: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.validate()
+
+    # -- derived quantities -------------------------------------------------------------
+    @property
+    def h(self) -> float:
+        """Smoothing length, upstream's rule h = coefficient * sqrt(dim) * dx."""
+        return self.physics.h_coefficient * math.sqrt(self.dim) * self.geometry.dx
+
+    @property
+    def gravity_vector(self) -> list[float]:
+        """The body force, tilted by the bed slope (a sloped channel is tilted gravity)."""
+        g = list(self.physics.gravity)
+        if self.physics.slope > 0.0:
+            theta = math.atan(self.physics.slope)
+            gmag = math.sqrt(sum(c * c for c in g))
+            g = [0.0] * self.dim
+            g[0] = gmag * math.sin(theta)
+            g[-1] = -gmag * math.cos(theta)
+        return g
+
+    @property
+    def h_swl(self) -> float:
+        return self.physics.h_swl if self.physics.h_swl > 0 else self.geometry.fill_depth
+
+    @property
+    def c0(self) -> float:
+        """Speed of sound: explicit, or coefficient * sqrt(|g| h_swl) as upstream."""
+        if self.physics.c0 > 0:
+            return self.physics.c0
+        gmag = math.sqrt(sum(c * c for c in self.gravity_vector))
+        return self.physics.sound_speed_coefficient * math.sqrt(max(gmag, 1e-12) * self.h_swl)
+
+    # -- validation -----------------------------------------------------------------------
+    def validate(self) -> None:
+        if self.dim not in (2, 3):
+            raise ValueError(f"dim = {self.dim!r} is not allowed: must be 2 or 3")
+        for section in (self.geometry, self.physics, self.time):
+            section.validate_fields()
+        g, ph, t = self.geometry, self.physics, self.time
+        if len(ph.gravity) != self.dim:
+            raise ValueError(f"physics.gravity = {ph.gravity!r} must have dim = {self.dim} components")
+        if ph.slope > 0 and any(abs(c) > 0 for c in ph.gravity[:-1]):
+            raise ValueError(f"physics.slope = {ph.slope} needs physics.gravity vertical (only the last "
+                             f"component non-zero), got {ph.gravity!r}")
+        if self.dim == 3 and not g.width > 0:
+            raise ValueError(f"geometry.width = {g.width!r} is out of range: must be > 0 in 3D")
+        for name in ("length", "fill_depth", "width") if self.dim == 3 else ("length", "fill_depth"):
+            size = getattr(g, name)
+            if size / g.dx < 4:
+                raise ValueError(f"geometry.dx = {g.dx!r} is too coarse for geometry.{name} = {size!r}: "
+                                 f"need at least 4 particles across (dx <= {size / 4:g})")
+        if g.type in ("box_tank", "dambreak") and g.fill_depth > g.height:
+            raise ValueError(f"geometry.fill_depth = {g.fill_depth!r} puts fluid outside the tank: "
+                             f"must be <= geometry.height = {g.height!r}")
+        if g.type == "dambreak":
+            if g.column_length > g.length:
+                raise ValueError(f"geometry.column_length = {g.column_length!r} puts fluid outside the "
+                                 f"tank: must be <= geometry.length = {g.length!r}")
+            if self.dim == 3 and g.column_width > g.width:
+                raise ValueError(f"geometry.column_width = {g.column_width!r} puts fluid outside the "
+                                 f"tank: must be <= geometry.width = {g.width!r}")
+        if g.type == "periodic_channel" and g.length < 6 * self.h:
+            raise ValueError(f"geometry.length = {g.length!r} is too short for a periodic reach: must be "
+                             f">= 6 h = {6 * self.h:g} m (three neighbour cells)")
+        if g.boundary_layers * g.dx < 0.5 * self.h:
+            raise ValueError(f"geometry.boundary_layers = {g.boundary_layers} is too thin for h = {self.h:g} m: "
+                             f"need boundary_layers >= {math.ceil(0.5 * self.h / g.dx)}")
+        if ph.viscosity == "laminar" and not ph.nu0 > 0:
+            raise ValueError(f"physics.nu0 = {ph.nu0!r} is out of range: must be > 0 for laminar viscosity")
+        if t.output_every > t.end_time:
+            raise ValueError(f"time.output_every = {t.output_every!r} is out of range: must be <= "
+                             f"time.end_time = {t.end_time!r}")
+        c0 = self.c0
+        if not t.variable_dt and t.dt > 0.5 * self.h / c0:
+            raise ValueError(f"time.dt = {t.dt!r} violates the acoustic limit: must be <= h/(2 c0) = "
+                             f"{0.5 * self.h / c0:.3g} s (h = {self.h:.3g} m, c0 = {c0:.3g} m/s)")
+
+    # -- loading and variants ---------------------------------------------------------------
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> "CaseConfig":
+        data = copy.deepcopy(data)
+        top = {"name", "description", "dim", "geometry", "physics", "time", "quick"}
+        unknown = sorted(set(data) - top)
+        if unknown:
+            raise ValueError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
+        dim = data.get("dim", 2)
+        physics = dict(data.get("physics", {}))
+        if "gravity" not in physics and dim in (2, 3):
+            physics["gravity"] = [0.0] * (dim - 1) + [-GRAVITY]
+        return cls(
+            name=data.get("name", "case"),
+            description=data.get("description", ""),
+            dim=dim,
+            geometry=GeometryConfig.from_dict(data.get("geometry", {}), "geometry"),
+            physics=PhysicsConfig.from_dict(physics, "physics"),
+            time=TimeConfig.from_dict(data.get("time", {}), "time"),
+            quick=data.get("quick", {}),
+        )
+
+    @classmethod
+    def from_toml(cls, path: str | Path) -> "CaseConfig":
+        with open(path, "rb") as fh:
+            return cls.from_dict(tomllib.load(fh))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = dataclasses.asdict(self)
+        return d
+
+    def with_overrides(self, overrides: dict[str, Any]) -> "CaseConfig":
+        """A copy with dotted overrides applied, e.g. {"geometry.dx": 0.06}; re-validated."""
+        data = self.to_dict()
+        for key, value in overrides.items():
+            parts = key.split(".")
+            target = data
+            for p in parts[:-1]:
+                if p not in target or not isinstance(target[p], dict):
+                    raise ValueError(f"unknown parameter {key!r}")
+                target = target[p]
+            if parts[-1] not in target:
+                raise ValueError(f"unknown parameter {key!r}")
+            target[parts[-1]] = value
+        return CaseConfig.from_dict(data)
+
+    def quick_variant(self) -> "CaseConfig":
+        """The coarse variant declared in the case's [quick] table."""
+        flat = {}
+        for section, values in self.quick.items():
+            if isinstance(values, dict):
+                for k, v in values.items():
+                    flat[f"{section}.{k}"] = v
+            else:
+                flat[section] = values
+        return self.with_overrides(flat)
+
+    def to_toml(self) -> str:
+        """TOML text of this configuration (stored with every run)."""
+        lines = [f'name = "{self.name}"', f'description = "{self.description}"', f"dim = {self.dim}"]
+        for sec in ("geometry", "physics", "time"):
+            lines.append(f"\n[{sec}]")
+            for k, v in dataclasses.asdict(getattr(self, sec)).items():
+                lines.append(f"{k} = {_toml_value(v)}")
+        return "\n".join(lines) + "\n"
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return f'"{v}"'
+    if isinstance(v, list):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(v)

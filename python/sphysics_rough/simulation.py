@@ -1,1 +1,214 @@
+"""The run loop: a :class:`Simulation` builds the particles of a case, hands them to the
+Fortran core and advances it, writing HDF5 snapshots and diagnostics as it goes."""
+from __future__ import annotations
 
+import math
+import sys
+import time as _time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import geometry, io
+from ._binding import (INTEGRATOR_CODES, KERNEL_CODES, VISCOSITY_CODES, CoreSolver, SimulationError,
+                       set_num_threads)
+from .config import CaseConfig
+
+__all__ = ["Simulation", "SimulationError"]
+
+
+class Simulation:
+    """One run of a case.
+
+    >>> sim = Simulation(CaseConfig.from_toml("cases/dambreak.toml").quick_variant())
+    >>> sim.run(until=0.2, output_every=0.05, output_dir="runs/dambreak")
+    """
+
+    def __init__(self, config: CaseConfig, *, threads: int | None = None,
+                 particles: geometry.ParticleSet | None = None) -> None:
+        config.validate()
+        self.config = config
+        if threads is not None:
+            set_num_threads(threads)
+        self.initial = particles if particles is not None else geometry.generate(config)
+        self._core = CoreSolver()
+        self._load(self.initial)
+        self._diag_rows: list[dict] = []
+        self.output_dir: Path | None = None
+
+    # -- set-up -------------------------------------------------------------------------
+    def _load(self, ps: geometry.ParticleSet) -> None:
+        cfg, dim = self.config, self.config.dim
+        core = self._core
+        core.resize(dim, ps.n)
+        o = core.options
+        o.dim = dim
+        o.kernel = KERNEL_CODES[cfg.physics.kernel]
+        o.viscosity = VISCOSITY_CODES[cfg.physics.viscosity]
+        o.integrator = INTEGRATOR_CODES[cfg.time.integrator]
+        o.dx = cfg.geometry.dx
+        o.h = cfg.h
+        o.rho0 = cfg.physics.rho0
+        o.c0 = cfg.c0
+        o.alpha = cfg.physics.alpha
+        o.nu0 = cfg.physics.nu0
+        o.xsph_eps = cfg.physics.xsph_eps
+        o.gravity[:] = 0.0
+        o.gravity[:dim] = cfg.gravity_vector
+        o.periodic[:] = 0
+        o.periodic[:dim] = ps.periodic
+        o.domain_min[:] = 0.0
+        o.domain_max[:] = 0.0
+        o.domain_min[:dim] = ps.domain_min
+        o.domain_max[:dim] = ps.domain_max
+        o.dt = cfg.time.dt
+        o.variable_dt = int(cfg.time.variable_dt)
+        o.cfl = cfg.time.cfl
+        o.dt_min = min(1e-9, 0.5 * cfg.time.dt)
+        o.boundary_update_interval = cfg.time.boundary_update_interval
+        o.boundary_density_clip = int(cfg.time.boundary_density_clip)
+        o.wall_no_slip = int(cfg.time.wall_no_slip)
+        o.shepard_interval = cfg.time.shepard_every
+        o.rho_min_ratio = cfg.time.rho_min_ratio
+        o.rho_max_ratio = cfg.time.rho_max_ratio
+        core.view("pos")[...] = ps.pos.T
+        core.view("vel")[...] = ps.vel.T
+        core.view("rho")[...] = ps.rho
+        core.view("mass")[...] = ps.mass
+        core.view("kind")[...] = ps.kind
+        core.setup()
+
+    # -- state --------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self._core.time
+
+    @property
+    def step(self) -> int:
+        return self._core.step
+
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @property
+    def n_particles(self) -> int:
+        return self.initial.n
+
+    def view(self, name: str) -> np.ndarray:
+        """Zero-copy view of a core array, in the core's (cell-sorted) order."""
+        return self._core.view(name)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """A copy of the particle state in original particle order; vectors are (n, dim)."""
+        core = self._core
+        order = np.argsort(core.view("id"), kind="stable")
+        return {
+            "pos": core.view("pos").T[order].copy(),
+            "vel": core.view("vel").T[order].copy(),
+            "rho": core.view("rho")[order].copy(),
+            "press": core.view("press")[order].copy(),
+            "mass": core.view("mass")[order].copy(),
+            "kind": core.view("kind")[order].copy(),
+        }
+
+    def particles(self) -> pd.DataFrame:
+        """The current particles as a DataFrame (index = particle id)."""
+        df = io.state_to_frame(self.state())
+        df.attrs["time"] = self.time
+        df.attrs["step"] = self.step
+        return df
+
+    def diagnostics(self) -> pd.DataFrame:
+        """Diagnostics recorded at each output so far."""
+        return pd.DataFrame(self._diag_rows)
+
+    def _record(self, wall: float, particle_steps_per_s: float) -> dict:
+        d = self._core.diagnostics()
+        row = {"time": self.time, "step": self.step, "dt": self._core.dt_last or self.dt}
+        row.update(d)
+        pos = self._core.view("pos")
+        fluid = self._core.view("kind") == geometry.FLUID
+        row["fluid_x_max"] = float(pos[0, fluid].max())
+        row["fluid_z_max"] = float(pos[-1, fluid].max())
+        row["wall_time"] = wall
+        row["particle_steps_per_s"] = particle_steps_per_s
+        self._diag_rows.append(row)
+        return row
+
+    # -- running ------------------------------------------------------------------------
+    def run(self, until: float | None = None, output_every: float | None = None,
+            output_dir: str | Path | None = None, progress: bool = True) -> pd.DataFrame:
+        """Advances to time ``until`` (default: the case's end_time), recording diagnostics and,
+        if ``output_dir`` is given, writing a snapshot every ``output_every`` seconds.
+        Returns the diagnostics table. Raises SimulationError on blow-up, after writing
+        the last good outputs and a snapshot of the failed state."""
+        until = self.config.time.end_time if until is None else float(until)
+        output_every = self.config.time.output_every if output_every is None else float(output_every)
+        if not (until >= self.time):
+            raise ValueError(f"until = {until!r} is out of range: must be >= the current time {self.time:g} s")
+        if not (output_every > 0 and math.isfinite(output_every)):
+            raise ValueError(f"output_every = {output_every!r} is out of range: must be > 0")
+        if output_dir is not None:
+            self.output_dir = Path(output_dir)
+            self.output_dir.mkdir(parents=True, exist_ok=True)
+            io.atomic_text(self.output_dir / "case.toml", self.config.to_toml())
+
+        t_start, wall_start, step_start = self.time, _time.perf_counter(), self.step
+        n = self.n_particles
+        if not self._diag_rows:
+            self._record(0.0, 0.0)
+            self._write_outputs()
+        bar = _progress_bar(until - t_start, enabled=progress, name=self.config.name)
+        next_output = t_start + output_every
+        chunk = 10
+        last_t = self.time
+        try:
+            while self.time < until - 1e-9 * max(self.dt, 1e-30):
+                target = min(next_output, until)
+                t0, s0 = _time.perf_counter(), self.step
+                self._core.advance(target, chunk)
+                elapsed = _time.perf_counter() - t0
+                done = self.step - s0
+                # aim at ~0.3 s of work per call so progress stays live
+                if done > 0 and elapsed > 0:
+                    chunk = int(min(max(1, done * 0.3 / elapsed), 100000))
+                wall = _time.perf_counter() - wall_start
+                rate = n * (self.step - step_start) / wall if wall > 0 else 0.0
+                if bar is not None:
+                    bar.update(self.time - last_t)
+                    bar.set_postfix_str(f"step {self.step}, {rate / 1e6:.2f} M particle-steps/s")
+                last_t = self.time
+                if self.time >= target - 1e-9 * self.dt:
+                    if target >= next_output - 1e-12:
+                        next_output += output_every
+                    self._record(wall, rate)
+                    self._write_outputs()
+        except SimulationError:
+            wall = _time.perf_counter() - wall_start
+            self._record(wall, 0.0)
+            self._write_outputs(failed=True)
+            raise
+        finally:
+            if bar is not None:
+                bar.close()
+        return self.diagnostics()
+
+    def _write_outputs(self, failed: bool = False) -> None:
+        if self.output_dir is None:
+            return
+        name = f"snap_{self.step:08d}{'_failed' if failed else ''}.h5"
+        io.write_snapshot(self.output_dir / "snapshots" / name, self.state(), time=self.time,
+                          step=self.step, case=self.config.name)
+        io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics())
+
+
+def _progress_bar(total: float, enabled: bool, name: str):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=total, unit="s(sim)", desc=name, file=sys.stderr, mininterval=0.5,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
+                           "[{elapsed}<{remaining}] {postfix}")
