@@ -214,11 +214,14 @@ class CaseConfig:
                              f"component non-zero), got {ph.gravity!r}")
         if self.dim == 3 and not g.width > 0:
             raise ValueError(f"geometry.width = {g.width!r} is out of range: must be > 0 in 3D")
-        for name in ("length", "fill_depth", "width") if self.dim == 3 else ("length", "fill_depth"):
+        across = ["length", "fill_depth"] + (["width"] if self.dim == 3 else [])
+        if g.type == "dambreak":
+            across += ["column_length"] + (["column_width"] if self.dim == 3 and g.column_width > 0 else [])
+        for name in across:
             size = getattr(g, name)
             if size / g.dx < 4:
                 raise ValueError(f"geometry.dx = {g.dx!r} is too coarse for geometry.{name} = {size!r}: "
-                                 f"need at least 4 particles across (dx <= {size / 4:g})")
+                                 f"must have at least 4 particles across (dx <= {size / 4:g})")
         if g.type in ("box_tank", "dambreak") and g.fill_depth > g.height:
             raise ValueError(f"geometry.fill_depth = {g.fill_depth!r} puts fluid outside the tank: "
                              f"must be <= geometry.height = {g.height!r}")

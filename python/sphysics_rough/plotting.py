@@ -1,1 +1,95 @@
+"""Matplotlib figures of runs: particle snapshots and diagnostics time series."""
+from __future__ import annotations
 
+import math
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")  # figures are written to files; no display needed
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+GRAVITY = 9.81
+
+
+def _save(fig, path: str | Path) -> list[Path]:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    out = []
+    for suffix in (".png", ".pdf"):
+        p = path.with_suffix(suffix)
+        fig.savefig(p, dpi=150, bbox_inches="tight")
+        out.append(p)
+    plt.close(fig)
+    return out
+
+
+def plot_snapshot(df: pd.DataFrame, path: str | Path, color: str = "speed", title: str = "") -> list[Path]:
+    """Particles of one snapshot (2D: x-z; 3D: the x-z projection), fluid coloured by
+    ``color`` ("speed", "p" or "rho"), boundary particles grey. Writes PNG and PDF."""
+    fluid = df[df.kind == 0]
+    wall = df[df.kind == 1]
+    vel_cols = [c for c in ("u", "v", "w") if c in df]
+    values = np.sqrt(sum(fluid[c] ** 2 for c in vel_cols)) if color == "speed" else fluid[color]
+    label = {"speed": "|u| [m/s]", "p": "p [Pa]", "rho": "rho [kg/m3]"}[color]
+    span_x = df.x.max() - df.x.min()
+    span_z = df.z.max() - df.z.min()
+    fig, ax = plt.subplots(figsize=(8, max(2.5, 8 * span_z / max(span_x, 1e-9))))
+    size = max(0.5, 3000.0 / max(len(df), 1))
+    ax.scatter(wall.x, wall.z, s=size, c="0.6", linewidths=0, label="boundary")
+    sc = ax.scatter(fluid.x, fluid.z, s=size, c=values, cmap="viridis", linewidths=0)
+    fig.colorbar(sc, ax=ax, label=label, shrink=0.8)
+    ax.set_aspect("equal")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("z [m]")
+    t = df.attrs.get("time")
+    ax.set_title(title or (f"t = {t:.3f} s" if t is not None else ""))
+    return _save(fig, path)
+
+
+def plot_diagnostics(diag: pd.DataFrame, path: str | Path, title: str = "") -> list[Path]:
+    """Energies, density range and maximum speed against time."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.5))
+    t = diag.time
+    e0 = diag.kinetic_energy + diag.potential_energy
+    axes[0].plot(t, diag.kinetic_energy - diag.kinetic_energy.iloc[0], label="kinetic")
+    axes[0].plot(t, diag.potential_energy - diag.potential_energy.iloc[0], label="potential")
+    axes[0].plot(t, e0 - e0.iloc[0], "k--", label="total (dissipated by viscosity)")
+    axes[0].set_ylabel("energy change [J (per m in 2D)]")
+    axes[0].legend(fontsize=8)
+    axes[1].plot(t, diag.rho_min, label="min")
+    axes[1].plot(t, diag.rho_max, label="max")
+    axes[1].set_ylabel("fluid density [kg/m3]")
+    axes[1].legend(fontsize=8)
+    axes[2].plot(t, diag.max_speed)
+    axes[2].set_ylabel("max speed [m/s]")
+    for ax in axes:
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_dambreak_front(diag: pd.DataFrame, column_length: float, column_height: float, tank_length: float,
+                        path: str | Path, title: str = "") -> list[Path]:
+    """Surge-front position against time, dimensionless as Martin & Moyce (1952):
+    x/a against t sqrt(2 g / a), with the ideal-fluid front of Ritter (1892),
+    x = a + 2 t sqrt(g H), as the inviscid upper bound."""
+    a, height = column_length, column_height
+    tt = diag.time * math.sqrt(2 * GRAVITY / a)
+    fig, ax = plt.subplots(figsize=(6, 4))
+    ax.plot(tt, diag.fluid_x_max / a, "o-", ms=3, label="sphysics_rough (front = max fluid x)")
+    tr = np.linspace(0, tt.max(), 50)
+    ritter = (a + 2 * (tr / math.sqrt(2 * GRAVITY / a)) * math.sqrt(GRAVITY * height)) / a
+    ax.plot(tr, np.minimum(ritter, tank_length / a), "k--", label="Ritter (1892), ideal fluid")
+    ax.axhline(tank_length / a, color="0.5", lw=0.8)
+    ax.text(0.02, tank_length / a, " far wall", va="bottom", fontsize=8, color="0.4")
+    ax.set_xlabel("t sqrt(2g/a)")
+    ax.set_ylabel("x_front / a")
+    ax.set_title(title or "dam-break surge front")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    return _save(fig, path)

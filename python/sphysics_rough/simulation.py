@@ -209,6 +209,9 @@ def _progress_bar(total: float, enabled: bool, name: str):
         return None
     from tqdm import tqdm
 
-    return tqdm(total=total, unit="s(sim)", desc=name, file=sys.stderr, mininterval=0.5,
+    # in a log file (not a terminal) print a line every 10 s instead of redrawing
+    interactive = sys.stderr.isatty()
+    return tqdm(total=total, unit="s(sim)", desc=name, file=sys.stderr,
+                mininterval=0.5 if interactive else 10.0, ascii=not interactive,
                 bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
                            "[{elapsed}<{remaining}] {postfix}")

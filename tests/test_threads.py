@@ -1,0 +1,37 @@
+"""Results are bitwise identical with OMP_NUM_THREADS=1 and 2 (gather-form pair loops)."""
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+SCRIPT = r"""
+import sys, numpy as np, sphysics_rough as sr
+from sphysics_rough.case import load_case
+out = {}
+for name, until in (("dambreak", 0.04), ("poiseuille", 0.5), ("still_water", 0.05)):
+    cfg = load_case(name, quick=True)
+    sim = sr.Simulation(cfg)
+    sim.run(until=until, output_every=until, progress=False)
+    for k, v in sim.state().items():
+        out[f"{name}_{k}"] = v
+    out[f"{name}_step"] = np.array([sim.step])
+np.savez(sys.argv[1], threads=np.array([sr.max_threads()]), **out)
+"""
+
+
+def run_with_threads(n, path):
+    env = dict(os.environ, OMP_NUM_THREADS=str(n))
+    subprocess.run([sys.executable, "-c", SCRIPT, str(path)], env=env, check=True, timeout=600)
+    return np.load(path)
+
+
+def test_bitwise_identical_with_one_and_two_threads(tmp_path):
+    one = run_with_threads(1, tmp_path / "t1.npz")
+    two = run_with_threads(2, tmp_path / "t2.npz")
+    assert one["threads"][0] == 1 and two["threads"][0] == 2
+    keys = [k for k in one.files if k != "threads"]
+    assert keys
+    for k in keys:
+        assert np.array_equal(one[k], two[k]), f"{k} differs between 1 and 2 threads"
