@@ -24,6 +24,7 @@ fi
 pip_install() { .venv/bin/python -m pip install -q "$@" 2>&1 | { grep -v "is ignored" || true; }; }
 
 [ -x .venv/bin/python ] || python3 -m venv .venv
+export PATH="$PWD/.venv/bin:$PATH"   # meson-python finds meson and ninja on PATH
 pip_install --upgrade pip
 pip_install meson-python meson ninja "numpy>=2.0" "f90wrap==0.3.0"
 pip_install --no-build-isolation -e ".[test]"
