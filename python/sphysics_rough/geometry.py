@@ -121,27 +121,29 @@ def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float
                        domain_min=dmin, domain_max=dmax, periodic=periodic)
 
 
-def box_tank(cfg: CaseConfig) -> ParticleSet:
-    """Still water of depth fill_depth in an open box of length x (width) x height."""
+def _tank_axes(cfg: CaseConfig) -> list[_Axis]:
+    """Walls at x = 0, L (y = 0, W in 3D) and a bed at z = 0; the top is open."""
     g = cfg.geometry
     axes = [_Axis(0.0, g.length, True, True)]
     if cfg.dim == 3:
         axes.append(_Axis(0.0, g.width, True, True))
     axes.append(_Axis(0.0, g.height, True, False))
+    return axes
+
+
+def box_tank(cfg: CaseConfig) -> ParticleSet:
+    """Still water of depth fill_depth in an open box of length x (width) x height."""
+    g = cfg.geometry
     fluid_hi = [g.length] + ([g.width] if cfg.dim == 3 else []) + [g.fill_depth]
-    return _build(cfg, axes, fluid_hi, top=g.height, headroom=g.headroom)
+    return _build(cfg, _tank_axes(cfg), fluid_hi, top=g.height, headroom=g.headroom)
 
 
 def dambreak(cfg: CaseConfig) -> ParticleSet:
     """A water column column_length x fill_depth against the wall x = 0 of a box tank."""
     g = cfg.geometry
-    axes = [_Axis(0.0, g.length, True, True)]
-    if cfg.dim == 3:
-        axes.append(_Axis(0.0, g.width, True, True))
-    axes.append(_Axis(0.0, g.height, True, False))
     cw = g.column_width if g.column_width > 0 else g.width
     fluid_hi = [g.column_length] + ([cw] if cfg.dim == 3 else []) + [g.fill_depth]
-    return _build(cfg, axes, fluid_hi, top=g.height, headroom=g.headroom)
+    return _build(cfg, _tank_axes(cfg), fluid_hi, top=g.height, headroom=g.headroom)
 
 
 def periodic_channel(cfg: CaseConfig) -> ParticleSet:

@@ -178,7 +178,7 @@ class Simulation:
                 rate = n * (self.step - step_start) / wall if wall > 0 else 0.0
                 if bar is not None:
                     bar.update(self.time - last_t)
-                    bar.set_postfix_str(f"step {self.step}, {rate / 1e6:.2f} M particle-steps/s")
+                    bar.set_postfix_str(f"step {self.step}, {rate / 1e6:.2f} M particle-steps/s", refresh=False)
                 last_t = self.time
                 if self.time >= target - 1e-9 * self.dt:
                     if target >= next_output - 1e-12:
