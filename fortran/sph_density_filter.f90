@@ -6,7 +6,7 @@ module sph_density_filter
   use sph_options, only: kernel_cubic, kernel_wendland
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t, grid_cell_coords
+  use sph_neighbours, only: grid_t, grid_near_seam
   implicit none
   private
   public :: shepard_filter

@@ -1,9 +1,9 @@
 ! Opens the sweep over the candidate neighbours j of particle i (position xi) in the
 ! 3^ndim cells around it. The three cells of a row along x are contiguous in the sorted
 ! order, so each row is one j range (two where a periodic x seam splits it, the far part
-! with its minimum-image shift). Inside: dr = r_i - r_j, r2 = |dr|^2 < (2h)^2, j /= i.
+! with its minimum-image shift). Inside: dr = r_i - r_j, r2 = |dr|^2 < cut2, j /= i.
 ! Close with sph_neighbour_loop_end.inc.
-! Needs: g (grid_t), pos(ndim, n), ker (kernel_t), xi(ndim), ic/jc(max_dim), nb(max_dim),
+! Needs: g (grid_t), pos(ndim, n), cut2 (real(wp)), xi(ndim), ic/jc(max_dim), nb(max_dim),
 ! shift(max_dim), o2, o3, seg, nseg, seg_lo(2), seg_hi(2), seg_shift(2), cell, j, dr(ndim), r2.
 call grid_cell_coords(g, xi, ic)
 nseg = 1
@@ -54,4 +54,4 @@ do o3 = -nb(3), nb(3)
       do j = g%cell_start(cell + seg_lo(seg)), g%cell_start(cell + seg_hi(seg) + 1) - 1
         dr = xi - pos(:, j) + shift(1:ndim)
         r2 = sum(dr * dr)
-        if (r2 >= ker%support2 .or. j == i) cycle
+        if (r2 >= cut2 .or. j == i) cycle

@@ -1,15 +1,30 @@
-!> Cell-linked-list neighbour search: cells of side >= 2h, particles sorted by cell.
+!> Verlet neighbour list on top of a cell-linked list: cells of side >= 2h + skin,
+!> particles sorted by cell.
 !>
 !> After grid_bin, particles of cell c are p(cell_start(c) : cell_start(c+1)-1), so a
 !> neighbour sweep reads contiguous memory. Periodic axes wrap cells with a minimum-image
 !> shift (at least three cells per periodic axis, so no cell is visited twice).
+!>
+!> The sweep stores, for every particle i, the j with |r_ij| < 2h + skin (fluid i: all j;
+!> boundary i: fluid j only). The pair loops reuse this list, testing |r_ij| < 2h themselves,
+!> until some particle has moved more than 0.49 skin since the build (grid_update checks this
+!> at every stage): then no pair can have come from beyond 2h + skin to within 2h, so every
+!> pair with r < 2h is found at every stage. Particles are re-sorted only at a rebuild.
+!> Pair loops apply the minimum image themselves near a periodic seam (grid_near_seam),
+!> so wrapping particles between rebuilds needs no rebuild.
 module sph_neighbours
   use sph_kinds, only: wp, max_dim, errmsg_len
   use sph_options, only: options_t
   use sph_particles, only: particles_t, particles_permute, kind_fluid
   implicit none
   private
-  public :: grid_t, grid_init, grid_bin, grid_cell_coords
+  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam
+
+  !> Skin of the Verlet list as a fraction of the support 2h: 10 % gives ~21 % (2D) extra
+  !> candidates against a rebuild only every skin/2 of motion.
+  real(wp), parameter :: skin_fraction = 0.1_wp
+  !> First guess of the list slots per particle (grown on overflow).
+  integer, parameter :: max_nb_initial(2:3) = [48, 160]
 
   !> The cell grid and the cell-sorted order of the particles.
   type grid_t
@@ -25,6 +40,15 @@ module sph_neighbours
     integer, allocatable :: order(:)        !< sorting permutation (scratch)
     integer, allocatable :: fluid_count(:)  !< fluid particles per cell
     integer, allocatable :: fluid_near(:)   !< 1 if the cell or a neighbour cell holds fluid
+    real(wp) :: inv_period(max_dim) = 0.0_wp !< 1 / period on periodic axes, else 0
+    real(wp) :: skin = 0.0_wp               !< Verlet skin [m]
+    real(wp) :: cut2 = 0.0_wp               !< (2h + skin)^2, the list radius squared
+    real(wp) :: seam_width = 0.0_wp         !< particles this close to a periodic seam use the minimum image
+    integer :: max_nb = 0                   !< list slots per particle
+    logical :: list_valid = .false.         !< false until the first build
+    integer, allocatable :: nnb(:)          !< (n) list length of each particle
+    integer, allocatable :: nbr(:,:)        !< (max_nb, n) neighbours of each particle (sorted indices)
+    real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
   end type grid_t
 
 contains
@@ -43,7 +67,17 @@ contains
     ierr = 0
     errmsg = ''
     g%dim = opt%dim
-    cell_min = 2.0_wp * opt%h
+    ! the skin must leave three cells on each periodic axis (validated length >= 6h)
+    g%skin = skin_fraction * 2.0_wp * opt%h
+    do d = 1, opt%dim
+      if (opt%periodic(d) == 1) g%skin = min(g%skin, 0.999_wp * (opt%domain_max(d) - opt%domain_min(d)) / 3.0_wp &
+                                                      - 2.0_wp * opt%h)
+    end do
+    g%skin = max(0.0_wp, g%skin)
+    cell_min = 2.0_wp * opt%h + g%skin
+    g%cut2 = cell_min**2
+    ! list pairs stay within 2h + 2 skin of each other; wider still for round-off
+    g%seam_width = 2.0_wp * (cell_min + g%skin)
     ncell_real = 1.0_wp
     do d = 1, opt%dim
       length = opt%domain_max(d) - opt%domain_min(d)
@@ -52,6 +86,7 @@ contains
       if (opt%periodic(d) == 1) then
         g%nc(d) = max(1, int(length / cell_min))
         g%period(d) = length
+        g%inv_period(d) = 1.0_wp / length
       else
         g%nc(d) = max(1, ceiling(length / cell_min))
       end if
@@ -67,7 +102,87 @@ contains
     end if
     g%ncell = product(g%nc(1:opt%dim))
     allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n), g%fluid_count(g%ncell), g%fluid_near(g%ncell))
+    g%max_nb = max_nb_initial(opt%dim)
+    allocate(g%nnb(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n))
+    g%list_valid = .false.
   end subroutine grid_init
+
+  !> Makes the neighbour list valid for the current positions: re-sorts the particles and
+  !> rebuilds the list when some particle moved more than (just under) skin/2 since the last build.
+  subroutine grid_update(g, p)
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    if (g%list_valid) then
+      ! 0.49 rather than 0.5 keeps the bound safe against round-off (and forces a rebuild for skin = 0)
+      if (max_displacement2(g, p) < (0.49_wp * g%skin)**2) return
+    end if
+    call grid_bin(g, p)
+    call build_list(g, p)
+    g%list_valid = .true.
+  end subroutine grid_update
+
+  !> True where x lies so close to a periodic seam that a list pair may need the minimum image.
+  pure logical function grid_near_seam(g, x)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(:)
+    integer :: d
+    grid_near_seam = .false.
+    do d = 1, g%dim
+      if (g%periodic(d) == 1) grid_near_seam = grid_near_seam .or. x(d) - g%origin(d) < g%seam_width &
+        .or. g%origin(d) + g%period(d) - x(d) < g%seam_width
+    end do
+  end function grid_near_seam
+
+  !> Largest squared displacement (minimum image on periodic axes) since the last build.
+  real(wp) function max_displacement2(g, p) result(dmax2)
+    type(grid_t), intent(in) :: g
+    type(particles_t), intent(in) :: p
+    integer :: i, d
+    real(wp) :: dx, d2
+    dmax2 = 0.0_wp
+    !$omp parallel do default(none) shared(g, p) private(i, d, dx, d2) reduction(max: dmax2)
+    do i = 1, p%n
+      d2 = 0.0_wp
+      do d = 1, p%dim
+        dx = p%pos(d, i) - g%pos_build(d, i)
+        ! a particle wrapped across a periodic seam has moved by dx - period
+        if (g%periodic(d) == 1) dx = dx - g%period(d) * anint(dx * g%inv_period(d))
+        d2 = d2 + dx * dx
+      end do
+      dmax2 = max(dmax2, d2)
+    end do
+    !$omp end parallel do
+  end function max_displacement2
+
+  !> Fills nnb/nbr from the cell sweep (grid_bin must have run); grows nbr on overflow.
+  subroutine build_list(g, p)
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    integer :: most
+    do
+      if (p%dim == 2) then
+        call build_list_2d(p%n, p%pos, p%kind, g, most)
+      else
+        call build_list_3d(p%n, p%pos, p%kind, g, most)
+      end if
+      if (most <= g%max_nb) exit
+      ! some particle had more neighbours than slots: grow with a margin and sweep again
+      deallocate(g%nbr)
+      g%max_nb = most + most / 4 + 8
+      allocate(g%nbr(g%max_nb, p%n))
+    end do
+    g%pos_build(:, 1:p%n) = p%pos(:, 1:p%n)
+  end subroutine build_list
+
+  subroutine build_list_2d(n, pos, kind, g, most)
+    integer, parameter :: ndim = 2
+    include 'sph_list_build_body.inc'
+  end subroutine build_list_2d
+
+  subroutine build_list_3d(n, pos, kind, g, most)
+    integer, parameter :: ndim = 3
+    include 'sph_list_build_body.inc'
+  end subroutine build_list_3d
 
   !> Integer cell coordinates (0-based, clamped to the grid) of position x.
   pure subroutine grid_cell_coords(g, x, ic)

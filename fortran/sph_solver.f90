@@ -5,7 +5,7 @@ module sph_solver
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init
   use sph_eos, only: eos_t, eos_init, eos_update
-  use sph_neighbours, only: grid_t, grid_init, grid_bin
+  use sph_neighbours, only: grid_t, grid_init, grid_update
   use sph_forces, only: pair_params_t, forces_compute
   use sph_density_filter, only: shepard_filter
   use sph_boundaries, only: boundary_update_due, domain_wrap_periodic, boundary_wall_velocity
@@ -107,12 +107,13 @@ contains
     s%ready = 1
   end subroutine solver_setup
 
-  !> One force evaluation: wrap, sort by cell, pair loop, body force and boundary rates.
+  !> One force evaluation: wrap, neighbour list (rebuilt only when stale), pair loop, body
+  !> force and boundary rates.
   subroutine solver_stage(s)
     type(solver_t), intent(inout) :: s
     integer :: visc
     call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
-    call grid_bin(s%grid, s%particles)
+    call grid_update(s%grid, s%particles)
     call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1)
     visc = s%opt%viscosity
     call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
@@ -180,7 +181,7 @@ contains
     if (s%opt%shepard_interval > 0) then
       if (mod(s%step, s%opt%shepard_interval) == 0) then
         call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
-        call grid_bin(s%grid, s%particles)
+        call grid_update(s%grid, s%particles)
         call shepard_filter(s%particles, s%grid, s%kernel)
         call eos_update(s%eos, s%particles)
       end if
