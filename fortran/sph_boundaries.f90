@@ -15,7 +15,7 @@ module sph_boundaries
   use sph_neighbours, only: grid_t, grid_near_seam
   implicit none
   private
-  public :: boundary_update_due, domain_wrap_periodic, boundary_wall_velocity
+  public :: boundary_update_due, domain_wrap, boundary_wall_velocity
 
 contains
 
@@ -25,13 +25,15 @@ contains
     boundary_update_due = mod(step, interval) == 0
   end function boundary_update_due
 
-  !> Moves particles back into [domain_min, domain_max) along periodic axes.
-  subroutine domain_wrap_periodic(p, periodic, domain_min, domain_max)
+  !> Keeps particles in the domain: wraps them into [domain_min, domain_max) along periodic
+  !> axes, and reflects a fluid particle that crossed the symmetry plane (position and
+  !> normal velocity), as its mirror image would have entered.
+  subroutine domain_wrap(p, periodic, domain_min, domain_max, symmetry_axis)
     type(particles_t), intent(inout) :: p
-    integer, intent(in) :: periodic(max_dim)
+    integer, intent(in) :: periodic(max_dim), symmetry_axis
     real(wp), intent(in) :: domain_min(max_dim), domain_max(max_dim)
     integer :: i, d
-    real(wp) :: period
+    real(wp) :: period, plane
     do d = 1, p%dim
       if (periodic(d) == 0) cycle
       period = domain_max(d) - domain_min(d)
@@ -43,7 +45,17 @@ contains
         end if
       end do
     end do
-  end subroutine domain_wrap_periodic
+    if (symmetry_axis > 0) then
+      d = symmetry_axis
+      plane = domain_max(d)
+      do i = 1, p%n
+        if (p%kind(i) == kind_fluid .and. p%pos(d, i) > plane) then
+          p%pos(d, i) = 2.0_wp * plane - p%pos(d, i)
+          p%vel(d, i) = -p%vel(d, i)
+        end if
+      end do
+    end if
+  end subroutine domain_wrap
 
   !> vel_visc: fluid velocity for fluid particles; for walls the no-slip ghost velocity
   !> (no_slip = .true.) or zero (plain dynamic boundary).

@@ -10,21 +10,28 @@ type(grid_t), intent(inout) :: g
 integer, intent(out) :: most
 
 integer :: i, j, cell, o2, o3, seg, nseg, seg_lo(2), seg_hi(2), ic(max_dim), jc(max_dim), nb(max_dim), cnt, slots
-real(wp) :: seg_shift(2), xi(ndim), dr(ndim), shift(max_dim), r2, cut2
-logical :: fluid_i
+integer :: cnt_normal, sa
+real(wp) :: seg_shift(2), xi(ndim), dr(ndim), shift(max_dim), r2, cut2, sc, reach
+logical :: fluid_i, mirror
 
 nb = 0
 nb(1:ndim) = 1
 cut2 = g%cut2
 slots = g%max_nb
 most = 0
-!$omp parallel do default(none) schedule(static) shared(n, pos, kind, g, nb, cut2, slots) &
+sa = g%sym_axis
+sc = g%sym_coord
+reach = sqrt(cut2)
+!$omp parallel do default(none) schedule(static) shared(n, pos, kind, g, nb, cut2, slots, sa, sc, reach) &
 !$omp   private(i, j, cell, o2, o3, seg, nseg, seg_lo, seg_hi, seg_shift, ic, jc, xi, dr, shift, r2, cnt, fluid_i) &
+!$omp   private(cnt_normal, mirror) &
 !$omp   reduction(max: most)
 do i = 1, n
   xi = pos(:, i)
   fluid_i = kind(i) == kind_fluid
   cnt = 0
+  mirror = .false.
+  g%nnb_m(i) = 0
   if (.not. fluid_i) then
     ! a wall particle with no fluid in its neighbour cells has no pair to evaluate
     call grid_cell_coords(g, xi, ic)
@@ -38,7 +45,21 @@ do i = 1, n
         cnt = cnt + 1
         if (cnt <= slots) g%nbr(cnt, i) = j
   include 'sph_neighbour_loop_end.inc'
-  g%nnb(i) = cnt
+  cnt_normal = cnt
+  if (sa > 0) then
+    if (xi(sa) > sc - reach) then
+      ! the same sweep around the mirror image of i
+      mirror = .true.
+      xi(sa) = 2.0_wp * sc - xi(sa)
+      include 'sph_neighbour_loop_begin.inc'
+            if (.not. fluid_i .and. kind(j) /= kind_fluid) cycle
+            cnt = cnt + 1
+            if (cnt <= slots) g%nbr(cnt, i) = j
+      include 'sph_neighbour_loop_end.inc'
+      g%nnb_m(i) = cnt - cnt_normal
+    end if
+  end if
+  g%nnb(i) = cnt_normal
   most = max(most, cnt)
 end do
 !$omp end parallel do

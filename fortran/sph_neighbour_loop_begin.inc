@@ -4,7 +4,8 @@
 ! with its minimum-image shift). Inside: dr = r_i - r_j, r2 = |dr|^2 < cut2, j /= i.
 ! Close with sph_neighbour_loop_end.inc.
 ! Needs: g (grid_t), pos(ndim, n), cut2 (real(wp)), xi(ndim), ic/jc(max_dim), nb(max_dim),
-! shift(max_dim), o2, o3, seg, nseg, seg_lo(2), seg_hi(2), seg_shift(2), cell, j, dr(ndim), r2.
+! shift(max_dim), o2, o3, seg, nseg, seg_lo(2), seg_hi(2), seg_shift(2), cell, j, dr(ndim), r2,
+! mirror (logical: sweeping for the mirror image of i).
 call grid_cell_coords(g, xi, ic)
 nseg = 1
 seg_lo(1) = ic(1) - 1
@@ -54,4 +55,5 @@ do o3 = -nb(3), nb(3)
       do j = g%cell_start(cell + seg_lo(seg)), g%cell_start(cell + seg_hi(seg) + 1) - 1
         dr = xi - pos(:, j) + shift(1:ndim)
         r2 = sum(dr * dr)
-        if (r2 >= cut2 .or. j == i) cycle
+        ! a particle is its own neighbour only as a mirror image
+        if (r2 >= cut2 .or. (j == i .and. .not. mirror)) cycle

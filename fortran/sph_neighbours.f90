@@ -12,6 +12,12 @@
 !> pair with r < 2h is found at every stage. Particles are re-sorted only at a rebuild.
 !> Pair loops apply the minimum image themselves near a periodic seam (grid_near_seam),
 !> so wrapping particles between rebuilds needs no rebuild.
+!>
+!> A symmetry (free-slip) plane is treated by mirror images: for a particle i near the plane,
+!> the list also holds the j whose mirror image lies within 2h + skin of i (i itself included),
+!> stored after its normal entries (nnb_m(i) of them). Pair loops evaluate these with i
+!> reflected (position and normal velocity) and reflect the vector results back, which is the
+!> pair term of i with the mirrored particle.
 module sph_neighbours
   use sph_kinds, only: wp, max_dim, errmsg_len
   use sph_options, only: options_t
@@ -47,6 +53,9 @@ module sph_neighbours
     integer :: max_nb = 0                   !< list slots per particle
     logical :: list_valid = .false.         !< false until the first build
     integer, allocatable :: nnb(:)          !< (n) list length of each particle
+    integer :: sym_axis = 0                 !< axis of the symmetry plane (0: none)
+    real(wp) :: sym_coord = 0.0_wp          !< its position (domain_max on that axis)
+    integer, allocatable :: nnb_m(:)        !< (n) mirror entries, stored after the nnb(i) normal ones
     integer, allocatable :: nbr(:,:)        !< (max_nb, n) neighbours of each particle (sorted indices)
     real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
   end type grid_t
@@ -103,7 +112,10 @@ contains
     g%ncell = product(g%nc(1:opt%dim))
     allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n), g%fluid_count(g%ncell), g%fluid_near(g%ncell))
     g%max_nb = max_nb_initial(opt%dim)
-    allocate(g%nnb(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n))
+    allocate(g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n))
+    g%nnb_m = 0
+    g%sym_axis = opt%symmetry_axis
+    if (g%sym_axis > 0) g%sym_coord = opt%domain_max(g%sym_axis)
     g%list_valid = .false.
   end subroutine grid_init
 

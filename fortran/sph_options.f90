@@ -32,6 +32,7 @@ module sph_options
     real(wp) :: xsph_eps = 0.5_wp           !< XSPH coefficient
     real(wp) :: gravity(max_dim) = 0.0_wp   !< body force per unit mass [m/s2]
     integer :: periodic(max_dim) = 0        !< 1 where the domain is periodic along that axis
+    integer :: symmetry_axis = 0            !< d > 0: a free-slip symmetry plane at domain_max(d)
     real(wp) :: domain_min(max_dim) = 0.0_wp !< lower corner of the domain (period start)
     real(wp) :: domain_max(max_dim) = 0.0_wp !< upper corner of the domain (period end)
     real(wp) :: dt = 1.0e-4_wp              !< fixed (or first) time step [s]
@@ -105,6 +106,14 @@ contains
                        'must be at least 6 h (three neighbour cells)'); return
       end if
     end do
+    if (opt%symmetry_axis < 0 .or. opt%symmetry_axis > opt%dim - 1) then
+      call fail_int('symmetry_axis', opt%symmetry_axis, 'must be 0 (none) or a horizontal axis 1..dim-1'); return
+    end if
+    if (opt%symmetry_axis > 0) then
+      if (opt%periodic(opt%symmetry_axis) == 1) then
+        call fail_int('symmetry_axis', opt%symmetry_axis, 'must not be a periodic axis'); return
+      end if
+    end if
     if (opt%periodic(opt%dim) /= 0) then
       call fail_int('periodic', opt%periodic(opt%dim), 'the vertical axis cannot be periodic'); return
     end if

@@ -10,11 +10,11 @@ type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
 real(wp), intent(out) :: acc(ndim, n), drho(n), xsph(ndim, n), visc_rate(n)
 
-integer :: i, j, k, m
+integer :: i, j, k, m, image, k_lo, k_hi, sa
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
-real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta
+real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
 logical :: seam_i
 ! per-thread scratch of the three passes, one slot per list entry
 integer :: jl(g%max_nb)
@@ -23,101 +23,114 @@ real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb), t_drho(g%max_nb), t_acc(ndim, g%
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
+sa = max(1, g%sym_axis)
+sc = g%sym_coord
 !$omp parallel do default(none) schedule(static) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
-!$omp          period, inv_period) &
-!$omp   private(i, j, k, m, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
+!$omp          period, inv_period, sa, sc) &
+!$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
 !$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
 !$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, seam_i)
 do i = 1, n
-  xi = pos(:, i)
-  vi = vel(:, i)
-  seam_i = grid_near_seam(g, xi)
+  seam_i = grid_near_seam(g, pos(:, i))
   drho_i = 0.0_wp
-  if (kind(i) == kind_fluid) then
-    rho_i = rho(i)
-    pr_i = p_over_rho2(i)
-    c_i = sound(i)
-    acc_i = 0.0_wp
-    xsph_i = 0.0_wp
-    vmax_i = 0.0_wp
-    ! pass 1: compact the listed j inside the support (branch-free store, scalar)
-    m = 0
-    do k = 1, g%nnb(i)
-      j = g%nbr(k, i)
-      dr = xi - pos(:, j)
-      ! minimum image across a periodic seam (exactly dr elsewhere)
-      if (seam_i) dr = dr - period * anint(dr * inv_period)
-      r2 = sum(dr * dr)
-      jl(m + 1) = j
-      drl(:, m + 1) = dr
-      r2l(m + 1) = r2
-      if (r2 < ker%support2) m = m + 1
-    end do
-    ! pass 2: the pair terms, independent per pair so the compiler can vectorise
-    do k = 1, m
-      j = jl(k)
-      dr = drl(:, k)
-      r2 = r2l(k)
-      r = sqrt(r2)
-      q = r * ker%inv_h
-      include 'sph_kernel_eval.inc'
-      gradw = f * dr
-      dv = vi - vel(:, j)
-      ! continuity: d rho_i/dt = sum_j m_j v_ij . grad_i W_ij
-      t_drho(k) = mass(j) * sum(dv * gradw)
-      ! viscous terms see the wall's no-slip ghost velocity (vel_visc = vel for fluid)
-      dvv = vi - vel_visc(:, j)
-      vdotr = sum(dvv * dr)
-      inv_r2eta = 1.0_wp / (r2 + prm%eta2)
-      inv_rho_bar = 2.0_wp / (rho_i + rho(j))
-      ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
-      coef = pr_i + p_over_rho2(j)
-      select case (visc_kind)
-      case (visc_artificial)
-        ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
-        ! min() instead of a branch: receding pairs add exactly zero
-        mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
-        coef = coef - prm%alpha * 0.5_wp * (c_i + sound(j)) * mu * inv_rho_bar
-        t_acc(:, k) = (mass(j) * coef) * gradw
-      case default
-        ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
-        lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
-        t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
-      end select
-      ! XSPH (Monaghan 1989): v_hat_i = -sum_j m_j v_ij W_ij / rho_bar
-      t_xsph(:, k) = (mass(j) * w * inv_rho_bar) * dv
-      t_vmax(k) = vdotr * inv_r2eta
-    end do
-    ! pass 3: the sums, in list order
-    do k = 1, m
-      drho_i = drho_i + t_drho(k)
-      acc_i = acc_i - t_acc(:, k)
-      xsph_i = xsph_i - t_xsph(:, k)
-      vmax_i = max(vmax_i, t_vmax(k))
-    end do
-    acc(:, i) = acc_i
-    xsph(:, i) = xsph_i
-    visc_rate(i) = vmax_i
-  else
-    ! boundary particles: continuity only, over their fluid neighbours
-    do k = 1, g%nnb(i)
-      j = g%nbr(k, i)
-      dr = xi - pos(:, j)
-      if (seam_i) dr = dr - period * anint(dr * inv_period)
-      r2 = sum(dr * dr)
-      if (r2 >= ker%support2) cycle
-      r = sqrt(r2)
-      q = r * ker%inv_h
-      include 'sph_kernel_eval.inc'
-      gradw = f * dr
-      dv = vi - vel(:, j)
-      drho_i = drho_i + mass(j) * sum(dv * gradw)
-    end do
-    acc(:, i) = 0.0_wp
-    xsph(:, i) = 0.0_wp
-    visc_rate(i) = 0.0_wp
-  end if
+  acc_i = 0.0_wp
+  xsph_i = 0.0_wp
+  vmax_i = 0.0_wp
+  rho_i = rho(i)
+  pr_i = p_over_rho2(i)
+  c_i = sound(i)
+  ! image 1: i itself over its normal entries; image 2 (near a symmetry plane): i reflected
+  ! over its mirror entries, vector results reflected back (sgn)
+  do image = 1, merge(2, 1, g%nnb_m(i) > 0)
+    xi = pos(:, i)
+    vi = vel(:, i)
+    sgn = 1.0_wp
+    k_lo = 1
+    k_hi = g%nnb(i)
+    if (image == 2) then
+      xi(sa) = 2.0_wp * sc - xi(sa)
+      vi(sa) = -vi(sa)
+      sgn(sa) = -1.0_wp
+      k_lo = g%nnb(i) + 1
+      k_hi = g%nnb(i) + g%nnb_m(i)
+    end if
+    if (kind(i) == kind_fluid) then
+      ! pass 1: compact the listed j inside the support (branch-free store, scalar)
+      m = 0
+      do k = k_lo, k_hi
+        j = g%nbr(k, i)
+        dr = xi - pos(:, j)
+        ! minimum image across a periodic seam (exactly dr elsewhere)
+        if (seam_i) dr = dr - period * anint(dr * inv_period)
+        r2 = sum(dr * dr)
+        jl(m + 1) = j
+        drl(:, m + 1) = dr
+        r2l(m + 1) = r2
+        if (r2 < ker%support2) m = m + 1
+      end do
+      ! pass 2: the pair terms, independent per pair so the compiler can vectorise
+      do k = 1, m
+        j = jl(k)
+        dr = drl(:, k)
+        r2 = r2l(k)
+        r = sqrt(r2)
+        q = r * ker%inv_h
+        include 'sph_kernel_eval.inc'
+        gradw = f * dr
+        dv = vi - vel(:, j)
+        ! continuity: d rho_i/dt = sum_j m_j v_ij . grad_i W_ij
+        t_drho(k) = mass(j) * sum(dv * gradw)
+        ! viscous terms see the wall's no-slip ghost velocity (vel_visc = vel for fluid)
+        dvv = vi - vel_visc(:, j)
+        vdotr = sum(dvv * dr)
+        inv_r2eta = 1.0_wp / (r2 + prm%eta2)
+        inv_rho_bar = 2.0_wp / (rho_i + rho(j))
+        ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
+        coef = pr_i + p_over_rho2(j)
+        select case (visc_kind)
+        case (visc_artificial)
+          ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
+          ! min() instead of a branch: receding pairs add exactly zero
+          mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
+          coef = coef - prm%alpha * 0.5_wp * (c_i + sound(j)) * mu * inv_rho_bar
+          t_acc(:, k) = (mass(j) * coef) * gradw
+        case default
+          ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
+          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
+        end select
+        ! XSPH (Monaghan 1989): v_hat_i = -sum_j m_j v_ij W_ij / rho_bar
+        t_xsph(:, k) = (mass(j) * w * inv_rho_bar) * dv
+        t_vmax(k) = vdotr * inv_r2eta
+      end do
+      ! pass 3: the sums, in list order
+      do k = 1, m
+        drho_i = drho_i + t_drho(k)
+        acc_i = acc_i - sgn * t_acc(:, k)
+        xsph_i = xsph_i - sgn * t_xsph(:, k)
+        vmax_i = max(vmax_i, t_vmax(k))
+      end do
+    else
+      ! boundary particles: continuity only, over their fluid neighbours
+      do k = k_lo, k_hi
+        j = g%nbr(k, i)
+        dr = xi - pos(:, j)
+        if (seam_i) dr = dr - period * anint(dr * inv_period)
+        r2 = sum(dr * dr)
+        if (r2 >= ker%support2) cycle
+        r = sqrt(r2)
+        q = r * ker%inv_h
+        include 'sph_kernel_eval.inc'
+        gradw = f * dr
+        dv = vi - vel(:, j)
+        drho_i = drho_i + mass(j) * sum(dv * gradw)
+      end do
+    end if
+  end do
+  acc(:, i) = acc_i
+  xsph(:, i) = xsph_i
+  visc_rate(i) = vmax_i
   drho(i) = drho_i
 end do
 !$omp end parallel do

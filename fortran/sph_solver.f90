@@ -8,7 +8,7 @@ module sph_solver
   use sph_neighbours, only: grid_t, grid_init, grid_update
   use sph_forces, only: pair_params_t, forces_compute
   use sph_density_filter, only: shepard_filter
-  use sph_boundaries, only: boundary_update_due, domain_wrap_periodic, boundary_wall_velocity
+  use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final
   use sph_timestep, only: timestep_limit
   implicit none
@@ -99,7 +99,7 @@ contains
       s%pair%eta2 = (0.1_wp * opt%h)**2
       s%pair%alpha = opt%alpha
       s%pair%nu0 = opt%nu0
-      call domain_wrap_periodic(p, opt%periodic, opt%domain_min, opt%domain_max)
+      call wrap_domain(s)
       call eos_update(s%eos, p)
       p%vel(:, 1:p%n) = merge(p%vel(:, 1:p%n), 0.0_wp, spread(p%kind(1:p%n) == kind_fluid, 1, opt%dim))
     end associate
@@ -112,13 +112,19 @@ contains
   subroutine solver_stage(s)
     type(solver_t), intent(inout) :: s
     integer :: visc
-    call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
+    call wrap_domain(s)
     call grid_update(s%grid, s%particles)
     call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1)
     visc = s%opt%viscosity
     call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
     call add_body_force(s%particles, s%opt%gravity)
   end subroutine solver_stage
+
+  !> Periodic wrap and symmetry-plane reflection of the particles.
+  subroutine wrap_domain(s)
+    type(solver_t), intent(inout) :: s
+    call domain_wrap(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max, s%opt%symmetry_axis)
+  end subroutine wrap_domain
 
   !> Adds the body force to fluid accelerations; boundary particles do not move.
   subroutine add_body_force(p, gravity)
@@ -178,9 +184,10 @@ contains
     s%dt_last = dt
     if (s%opt%variable_dt == 1) s%dt = dt_next
 
+    ! end-of-step state inside the domain (outputs, checks)
+    call wrap_domain(s)
     if (s%opt%shepard_interval > 0) then
       if (mod(s%step, s%opt%shepard_interval) == 0) then
-        call domain_wrap_periodic(s%particles, s%opt%periodic, s%opt%domain_min, s%opt%domain_max)
         call grid_update(s%grid, s%particles)
         call shepard_filter(s%particles, s%grid, s%kernel)
         call eos_update(s%eos, s%particles)

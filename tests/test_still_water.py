@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
+from sphysics_rough.interpolate import shepard
 
 G = 9.81
 
@@ -23,13 +24,23 @@ def test_about_2000_fluid_particles(settled):
     assert 1800 <= sim.initial.n_fluid <= 2200
 
 
+def bed_pressure(cfg, df):
+    """Pressure probes one smoothing length above the bed (Shepard interpolation of the fluid,
+    complete there), across the middle half of the tank, extrapolated hydrostatically to z = 0."""
+    h, length = cfg.h, cfg.geometry.length
+    xs = np.linspace(0.25 * length, 0.75 * length, 9)
+    if cfg.dim == 2:
+        pts = np.column_stack([xs, np.full(len(xs), h)])
+    else:
+        ys = np.linspace(0.25 * cfg.geometry.width, 0.75 * cfg.geometry.width, 5)
+        pts = np.array([[x, y, h] for x in xs for y in ys])
+    return shepard(df, pts, "p", h, cfg.physics.kernel).mean() + cfg.physics.rho0 * G * h
+
+
 def test_bed_pressure_is_hydrostatic(settled):
     cfg, _, _, df, _ = settled
-    depth, dx, rho0 = cfg.geometry.fill_depth, cfg.geometry.dx, cfg.physics.rho0
-    bottom = df[(df.kind == 0) & (df.z < dx)]          # the row next to the bed
-    # extrapolate the row's mean pressure over its height above the bed (z = 0)
-    p_bed = bottom.p.mean() + rho0 * G * bottom.z.mean()
-    assert p_bed == pytest.approx(rho0 * G * depth, rel=0.03)
+    rho_g_h = cfg.physics.rho0 * G * cfg.geometry.fill_depth
+    assert bed_pressure(cfg, df) == pytest.approx(rho_g_h, rel=0.03)
 
 
 def test_water_is_at_rest(settled):

@@ -113,6 +113,7 @@ class GeometryConfig(_Section):
     column_width: float = _field(0.0, lo=0.0, hi=1e3, doc="dam-break column width along y (3D) [m]")
     top_wall: bool = _field(False, doc="periodic channel: a wall at z = fill_depth (closed duct)")
     periodic_y: bool = _field(False, doc="periodic channel (3D): periodic along y instead of side walls")
+    symmetry_y: bool = _field(False, doc="periodic channel (3D): half width, symmetry plane at y = width/2")
     headroom: float = _field(0.0, lo=0.0, hi=1e3, doc="extra domain height above the walls [m]")
 
 
@@ -232,6 +233,13 @@ class CaseConfig:
             if self.dim == 3 and g.column_width > g.width:
                 raise ValueError(f"geometry.column_width = {g.column_width!r} puts fluid outside the "
                                  f"tank: must be <= geometry.width = {g.width!r}")
+        if g.symmetry_y and (self.dim != 3 or g.type != "periodic_channel" or g.periodic_y):
+            raise ValueError(f"geometry.symmetry_y = true must be used with dim = 3, geometry.type = "
+                             f"'periodic_channel' and periodic_y = false (got dim = {self.dim}, type = "
+                             f"{g.type!r}, periodic_y = {g.periodic_y})")
+        if g.periodic_y and g.width < 6 * self.h:
+            raise ValueError(f"geometry.width = {g.width!r} is too narrow for a periodic y axis: must be "
+                             f">= 6 h = {6 * self.h:g} m (three neighbour cells)")
         if g.type == "periodic_channel" and g.length < 6 * self.h:
             raise ValueError(f"geometry.length = {g.length!r} is too short for a periodic reach: must be "
                              f">= 6 h = {6 * self.h:g} m (three neighbour cells)")

@@ -33,6 +33,7 @@ class ParticleSet:
     domain_min: np.ndarray
     domain_max: np.ndarray
     periodic: np.ndarray
+    symmetry_axis: int = 0   # 1-based axis of a symmetry plane at domain_max (0: none)
 
     @property
     def n(self) -> int:
@@ -50,6 +51,7 @@ class _Axis:
     wall_lo: bool
     wall_hi: bool
     periodic: bool = False
+    symmetric: bool = False   # a free-slip symmetry plane at hi (no wall particles)
 
 
 def _lattice(lo: np.ndarray, counts: np.ndarray, dx: float, lattice: str) -> np.ndarray:
@@ -79,7 +81,8 @@ def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float
     hi = np.array([a.hi + (nl * dx if a.wall_hi else 0.0) for a in axes])
     hi[-1] = max(hi[-1], top)
     counts = np.array([_count(hi[d] - lo[d], dx, ("length", "width", "height")[min(d, 2)] if dim == 3
-                              else ("length", "height")[d], axes[d].periodic) for d in range(dim)])
+                              else ("length", "height")[d], axes[d].periodic or axes[d].symmetric)
+                       for d in range(dim)])
     pts = _lattice(lo, counts, dx, g.lattice)
     if g.lattice == "bcc":  # body-centred points of a periodic axis wrap onto the period
         for d, a in enumerate(axes):
@@ -114,11 +117,13 @@ def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float
 
     margin = 0.5 * dx
     dmin = np.array([a.lo if a.periodic else lo[d] - margin for d, a in enumerate(axes)])
-    dmax = np.array([a.hi if a.periodic else hi[d] + margin for d, a in enumerate(axes)])
+    dmax = np.array([a.hi if (a.periodic or a.symmetric) else hi[d] + margin for d, a in enumerate(axes)])
     dmax[-1] += headroom
     periodic = np.array([1 if a.periodic else 0 for a in axes], dtype=np.int32)
+    symmetry = [d + 1 for d, a in enumerate(axes) if a.symmetric]
     return ParticleSet(pos=pts, vel=vel, rho=rho, mass=mass, kind=kind,
-                       domain_min=dmin, domain_max=dmax, periodic=periodic)
+                       domain_min=dmin, domain_max=dmax, periodic=periodic,
+                       symmetry_axis=symmetry[0] if symmetry else 0)
 
 
 def _tank_axes(cfg: CaseConfig) -> list[_Axis]:
@@ -148,13 +153,16 @@ def dambreak(cfg: CaseConfig) -> ParticleSet:
 
 def periodic_channel(cfg: CaseConfig) -> ParticleSet:
     """An x-periodic reach over a flat bed at z = 0 (optionally closed by a top wall);
-    in 3D with side walls at y = 0 and y = width, or periodic in y."""
+    in 3D with side walls at y = 0 and y = width, or periodic in y, or (symmetry_y) the
+    half width y in [0, width/2] with a wall at y = 0 and a symmetry plane at the centreline."""
     g = cfg.geometry
     axes = [_Axis(0.0, g.length, False, False, periodic=True)]
-    if cfg.dim == 3:
+    if cfg.dim == 3 and g.symmetry_y:
+        axes.append(_Axis(0.0, 0.5 * g.width, True, False, symmetric=True))
+    elif cfg.dim == 3:
         axes.append(_Axis(0.0, g.width, not g.periodic_y, not g.periodic_y, periodic=g.periodic_y))
     axes.append(_Axis(0.0, g.fill_depth, True, g.top_wall))
-    fluid_hi = [g.length] + ([g.width] if cfg.dim == 3 else []) + [g.fill_depth]
+    fluid_hi = [g.length] + ([axes[1].hi] if cfg.dim == 3 else []) + [g.fill_depth]
     # an open channel needs room above the surface for waves: headroom, or half the depth
     headroom = g.headroom if (g.headroom > 0 or g.top_wall) else 0.5 * g.fill_depth
     return _build(cfg, axes, fluid_hi, top=g.fill_depth, headroom=headroom)

@@ -58,6 +58,7 @@ class Simulation:
         o.gravity[:dim] = cfg.gravity_vector
         o.periodic[:] = 0
         o.periodic[:dim] = ps.periodic
+        o.symmetry_axis = int(ps.symmetry_axis)
         o.domain_min[:] = 0.0
         o.domain_max[:] = 0.0
         o.domain_min[:dim] = ps.domain_min
