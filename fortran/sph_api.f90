@@ -5,12 +5,13 @@ module sph_api
   use sph_particles, only: kind_fluid
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance
+  use sph_roughness, only: roughness_set_profile
   !$ use omp_lib, only: omp_set_num_threads, omp_get_max_threads
   implicit none
   private
   public :: solver_t
   public :: api_resize, api_setup, api_advance, api_diagnostics, api_kernel_eval
-  public :: api_set_num_threads, api_max_threads
+  public :: api_set_num_threads, api_max_threads, api_set_drag_profile
 
   !> Number of entries written by api_diagnostics.
   integer, parameter, public :: n_diagnostics = 12
@@ -107,6 +108,15 @@ contains
       call kernel_eval(ker, r(i), w(i), f(i))
     end do
   end subroutine api_kernel_eval
+
+  !> Sets the bed drag profile a_f(z) [1/m] on uniformly spaced heights z [m].
+  subroutine api_set_drag_profile(s, z, af, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    real(wp), intent(in) :: z(:), af(:)
+    integer, intent(out) :: ierr
+    character(len=512), intent(out) :: errmsg
+    call roughness_set_profile(s%roughness, z, af, ierr, errmsg)
+  end subroutine api_set_drag_profile
 
   !> Sets the number of OpenMP threads (n >= 1).
   subroutine api_set_num_threads(n, ierr, errmsg)

@@ -1,13 +1,14 @@
 !> Rates of change from particle interactions, one gathered pair loop per option set:
 !> continuity, the symmetric pressure term, artificial (Monaghan 1992) or laminar
-!> (Lo & Shao 2002) viscosity, the XSPH correction and the pair term of the time-step limit.
+!> (Lo & Shao 2002) viscosity, optionally with the SPS stress (sph_turbulence) and the
+!> velocity gradient it needs, the XSPH correction and the pair term of the time-step limit.
 !>
 !> The option choice (dimension, kernel, viscosity) is made once in forces_compute, which
 !> calls a routine specialised at compile time: the shared body sph_rates_body.inc sees
 !> ndim, kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
 module sph_forces
   use sph_kinds, only: wp, max_dim
-  use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar
+  use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
   use sph_neighbours, only: grid_t, grid_near_seam
@@ -36,75 +37,147 @@ contains
     ndim = p%dim
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
+      call rates_2d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
+      call rates_2d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
+      call rates_2d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
+      call rates_2d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
+      call rates_3d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
+      call rates_3d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%acc, p%drho, p%xsph, p%visc_rate)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
+      call rates_3d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
+      call rates_3d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
   end subroutine forces_compute
 
   subroutine rates_2d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_artificial
 
   subroutine rates_2d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_laminar
 
+  subroutine rates_2d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_cubic_sps
+
+  subroutine rates_2d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_cubic_sps_modified
+
   subroutine rates_2d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_artificial
 
   subroutine rates_2d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_laminar
 
+  subroutine rates_2d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_wendland_sps
+
+  subroutine rates_2d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
+    include 'sph_rates_body.inc'
+  end subroutine rates_2d_wendland_sps_modified
+
   subroutine rates_3d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_artificial
 
   subroutine rates_3d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_laminar
 
+  subroutine rates_3d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_cubic_sps
+
+  subroutine rates_3d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_cubic_sps_modified
+
   subroutine rates_3d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_artificial
 
   subroutine rates_3d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  acc, drho, xsph, visc_rate)
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_laminar
+
+  subroutine rates_3d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_wendland_sps
+
+  subroutine rates_3d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
+                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
+    include 'sph_rates_body.inc'
+  end subroutine rates_3d_wendland_sps_modified
 end module sph_forces

@@ -7,13 +7,14 @@ module sph_options
   implicit none
   private
   public :: options_t, options_validate
-  public :: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar
+  public :: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
   public :: integrator_predictor_corrector, integrator_symplectic
 
   !> Kernel names (see sph_kernels).
   integer, parameter :: kernel_cubic = 1, kernel_wendland = 2
-  !> Viscosity models (see sph_viscosity).
-  integer, parameter :: visc_artificial = 1, visc_laminar = 2
+  !> Viscosity models: artificial, laminar (Lo & Shao), laminar + SPS (standard Smagorinsky
+  !> length C_s dl, or this project's modified length max(C_s dl, f l_m(z)); sph_turbulence).
+  integer, parameter :: visc_artificial = 1, visc_laminar = 2, visc_sps = 3, visc_sps_modified = 4
   !> Time integrators (see sph_integrators).
   integer, parameter :: integrator_predictor_corrector = 1, integrator_symplectic = 2
 
@@ -45,6 +46,17 @@ module sph_options
     integer :: shepard_interval = 0         !< Shepard density filter every N steps (0: off)
     real(wp) :: rho_min_ratio = 0.8_wp      !< a density below rho_min_ratio*rho0 stops the run
     real(wp) :: rho_max_ratio = 1.25_wp     !< a density above rho_max_ratio*rho0 stops the run
+    real(wp) :: sps_cs = 0.12_wp            !< Smagorinsky constant
+    real(wp) :: sps_ci = 0.0066_wp          !< isotropic (Yoshizawa) constant
+    real(wp) :: sps_dl = 0.0_wp             !< SPS filter width [m]; 0: dx
+    real(wp) :: sps_datum = 0.0_wp          !< modified SPS: z of the zero datum [m]
+    real(wp) :: sps_depth = 0.0_wp          !< modified SPS: flow depth above the datum [m]
+    real(wp) :: sps_blend = 1.0_wp          !< modified SPS: blend factor f of the mixing length
+    real(wp) :: sps_wake = 0.2_wp           !< modified SPS: Coles wake strength in l_m
+    real(wp) :: drag_cd = 0.0_wp            !< bed drag coefficient C_D (0: no bed drag)
+    real(wp) :: wall_drag_cd = 0.0_wp       !< side-wall drag coefficient (0: none)
+    real(wp) :: wall_drag_thickness = 0.0_wp !< side-wall drag layer thickness [m]
+    real(wp) :: wall_drag_y(2) = 0.0_wp     !< y of the side walls (3D); hi <= lo: lower wall only
   end type options_t
 
 contains
@@ -64,8 +76,33 @@ contains
     if (opt%kernel /= kernel_cubic .and. opt%kernel /= kernel_wendland) then
       call fail_int('kernel', opt%kernel, 'must be 1 (cubic) or 2 (wendland)'); return
     end if
-    if (opt%viscosity /= visc_artificial .and. opt%viscosity /= visc_laminar) then
-      call fail_int('viscosity', opt%viscosity, 'must be 1 (artificial) or 2 (laminar)'); return
+    if (opt%viscosity < visc_artificial .or. opt%viscosity > visc_sps_modified) then
+      call fail_int('viscosity', opt%viscosity, &
+        'must be 1 (artificial), 2 (laminar), 3 (laminar + SPS) or 4 (laminar + modified SPS)'); return
+    end if
+    if (.not. (opt%sps_cs >= 0.0_wp .and. opt%sps_cs <= 1.0_wp)) then
+      call fail_real('sps_cs', opt%sps_cs, 'must lie in [0, 1]'); return
+    end if
+    if (.not. (opt%sps_ci >= 0.0_wp .and. opt%sps_ci <= 1.0_wp)) then
+      call fail_real('sps_ci', opt%sps_ci, 'must lie in [0, 1]'); return
+    end if
+    if (.not. (opt%sps_dl >= 0.0_wp .and. opt%sps_dl <= 100.0_wp * opt%dx)) then
+      call fail_real('sps_dl', opt%sps_dl, 'must lie in [0, 100 dx] (0: dx)'); return
+    end if
+    if (opt%viscosity == visc_sps_modified .and. .not. (opt%sps_depth > 0.0_wp)) then
+      call fail_real('sps_depth', opt%sps_depth, 'must be > 0 for the modified SPS'); return
+    end if
+    if (.not. (opt%sps_blend >= 0.0_wp .and. opt%sps_blend <= 10.0_wp)) then
+      call fail_real('sps_blend', opt%sps_blend, 'must lie in [0, 10]'); return
+    end if
+    if (.not. (opt%drag_cd >= 0.0_wp .and. opt%drag_cd <= 100.0_wp)) then
+      call fail_real('drag_cd', opt%drag_cd, 'must lie in [0, 100]'); return
+    end if
+    if (.not. (opt%wall_drag_cd >= 0.0_wp .and. opt%wall_drag_cd <= 100.0_wp)) then
+      call fail_real('wall_drag_cd', opt%wall_drag_cd, 'must lie in [0, 100]'); return
+    end if
+    if (opt%wall_drag_cd > 0.0_wp .and. .not. (opt%wall_drag_thickness > 0.0_wp)) then
+      call fail_real('wall_drag_thickness', opt%wall_drag_thickness, 'must be > 0 when wall_drag_cd > 0'); return
     end if
     if (opt%integrator /= integrator_predictor_corrector .and. opt%integrator /= integrator_symplectic) then
       call fail_int('integrator', opt%integrator, 'must be 1 (predictor-corrector) or 2 (symplectic)'); return

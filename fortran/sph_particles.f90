@@ -30,11 +30,14 @@ module sph_particles
     real(wp), allocatable :: drho(:)         !< d rho / dt of the last force evaluation
     real(wp), allocatable :: xsph(:,:)       !< XSPH velocity correction (without eps)
     real(wp), allocatable :: vel_visc(:,:)   !< velocity seen by viscous terms (wall ghost velocity)
+    real(wp), allocatable :: vel_grad(:,:)   !< (dim*dim, n) velocity gradient d u_a / d x_b, a fastest (SPS)
+    real(wp), allocatable :: sps_tau(:,:)    !< (dim*dim, n) SPS stress / rho^2, used at the next stage
+    real(wp), allocatable :: nu_t(:)         !< SPS eddy viscosity [m2/s]
     real(wp), allocatable :: visc_rate(:)    !< max over pairs of r.v/(r^2+eta^2), for the time step
     real(wp), allocatable :: pos_start(:,:)  !< state at the start of the step
     real(wp), allocatable :: vel_start(:,:)
     real(wp), allocatable :: rho_start(:)
-    real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*n
+    real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*dim*n
     integer, allocatable :: iwork(:)         !< scratch for permutations, n
   end type particles_t
 
@@ -49,12 +52,14 @@ contains
     p%dim = dim
     p%n = n
     if (allocated(p%pos)) deallocate(p%pos, p%vel, p%rho, p%mass, p%press, p%sound, p%p_over_rho2, &
-        p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%visc_rate, p%pos_start, p%vel_start, p%rho_start, &
+        p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%vel_grad, p%sps_tau, p%nu_t, p%visc_rate, &
+        p%pos_start, p%vel_start, p%rho_start, &
         p%rwork, p%iwork)
     allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
-             p%vel_start(dim, n))
+             p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%nu_t(n))
+    p%vel_grad = 0; p%sps_tau = 0; p%nu_t = 0
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
-             p%visc_rate(n), p%rho_start(n), p%rwork(dim * n))
+             p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n))
     allocate(p%kind(n), p%id(n), p%iwork(n))
     p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%vel_visc = 0; p%pos_start = 0; p%vel_start = 0
     p%rho = 0; p%mass = 0; p%press = 0; p%sound = 0; p%p_over_rho2 = 0; p%drho = 0
@@ -74,6 +79,9 @@ contains
     call permute_vector(p%acc)
     call permute_vector(p%xsph)
     call permute_vector(p%vel_visc)
+    call permute_vector(p%vel_grad)
+    call permute_vector(p%sps_tau)
+    call permute_scalar(p%nu_t)
     call permute_vector(p%pos_start)
     call permute_vector(p%vel_start)
     call permute_scalar(p%rho)

@@ -8,13 +8,18 @@ integer, intent(in) :: kind(n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
+real(wp), intent(in) :: sps_tau(ndim * ndim, n)
 real(wp), intent(out) :: acc(ndim, n), drho(n), xsph(ndim, n), visc_rate(n)
+real(wp), intent(inout) :: vel_grad(ndim * ndim, n)
 
-integer :: i, j, k, m, image, k_lo, k_hi, sa
+integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
 real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
+! SPS only (visc_kind >= visc_sps): stress of i in the frame of the image, gradient sums
+real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), vj
+real(wp) :: t_grad(ndim * ndim, merge(g%max_nb, 1, visc_kind >= visc_sps))
 logical :: seam_i
 ! per-thread scratch of the three passes, one slot per list entry
 integer :: jl(g%max_nb)
@@ -27,7 +32,8 @@ sa = max(1, g%sym_axis)
 sc = g%sym_coord
 !$omp parallel do default(none) schedule(static) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
-!$omp          period, inv_period, sa, sc) &
+!$omp          sps_tau, vel_grad, period, inv_period, sa, sc) &
+!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
 !$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
 !$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, seam_i)
@@ -40,6 +46,7 @@ do i = 1, n
   rho_i = rho(i)
   pr_i = p_over_rho2(i)
   c_i = sound(i)
+  if (visc_kind >= visc_sps) grad_i = 0.0_wp
   ! image 1: i itself over its normal entries; image 2 (near a symmetry plane): i reflected
   ! over its mirror entries, vector results reflected back (sgn)
   do image = 1, merge(2, 1, g%nnb_m(i) > 0)
@@ -54,6 +61,15 @@ do i = 1, n
       sgn(sa) = -1.0_wp
       k_lo = g%nnb(i) + 1
       k_hi = g%nnb(i) + g%nnb_m(i)
+    end if
+    if (visc_kind >= visc_sps) then
+      ! a tensor seen from the reflected image changes sign in its (sa, other) components
+      do b = 1, ndim
+        do a = 1, ndim
+          sgn2(a + ndim * (b - 1)) = sgn(a) * sgn(b)
+        end do
+      end do
+      tau_i = sps_tau(:, i) * sgn2
     end if
     if (kind(i) == kind_fluid) then
       ! pass 1: compact the listed j inside the support (branch-free store, scalar)
@@ -95,10 +111,27 @@ do i = 1, n
           mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
           coef = coef - prm%alpha * 0.5_wp * (c_i + sound(j)) * mu * inv_rho_bar
           t_acc(:, k) = (mass(j) * coef) * gradw
-        case default
+        case (visc_laminar)
           ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
           lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
+        case default
+          ! laminar + SPS: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W (sph_turbulence)
+          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          do a = 1, ndim
+            stress(a) = 0.0_wp
+            do b = 1, ndim
+              stress(a) = stress(a) + (tau_i(a + ndim * (b - 1)) + sps_tau(a + ndim * (b - 1), j)) * gradw(b)
+            end do
+          end do
+          t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv - mass(j) * stress
+          ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
+          vj = mass(j) / rho(j)
+          do b = 1, ndim
+            do a = 1, ndim
+              t_grad(a + ndim * (b - 1), k) = -vj * dvv(a) * gradw(b)
+            end do
+          end do
         end select
         ! XSPH (Monaghan 1989): v_hat_i = -sum_j m_j v_ij W_ij / rho_bar
         t_xsph(:, k) = (mass(j) * w * inv_rho_bar) * dv
@@ -111,6 +144,11 @@ do i = 1, n
         xsph_i = xsph_i - sgn * t_xsph(:, k)
         vmax_i = max(vmax_i, t_vmax(k))
       end do
+      if (visc_kind >= visc_sps) then
+        do k = 1, m
+          grad_i = grad_i + sgn2 * t_grad(:, k)
+        end do
+      end if
     else
       ! boundary particles: continuity only, over their fluid neighbours
       do k = k_lo, k_hi
@@ -132,5 +170,6 @@ do i = 1, n
   xsph(:, i) = xsph_i
   visc_rate(i) = vmax_i
   drho(i) = drho_i
+  if (visc_kind >= visc_sps) vel_grad(:, i) = grad_i
 end do
 !$omp end parallel do

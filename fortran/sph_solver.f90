@@ -1,7 +1,7 @@
 !> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
 module sph_solver
   use sph_kinds, only: wp, max_dim, errmsg_len
-  use sph_options, only: options_t, options_validate, visc_laminar, integrator_symplectic
+  use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, integrator_symplectic
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init
   use sph_eos, only: eos_t, eos_init, eos_update
@@ -11,6 +11,8 @@ module sph_solver
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final
   use sph_timestep, only: timestep_limit
+  use sph_turbulence, only: sps_update
+  use sph_roughness, only: roughness_t, roughness_apply
   implicit none
   private
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
@@ -23,6 +25,7 @@ module sph_solver
     type(grid_t) :: grid
     type(eos_t) :: eos
     type(pair_params_t) :: pair
+    type(roughness_t) :: roughness  !< bed frontal-area profile of the drag term
     real(wp) :: time = 0.0_wp      !< simulated time [s]
     real(wp) :: dt = 0.0_wp        !< step to be taken next [s]
     real(wp) :: dt_last = 0.0_wp   !< step taken last [s]
@@ -118,6 +121,9 @@ contains
     visc = s%opt%viscosity
     call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
     call add_body_force(s%particles, s%opt%gravity)
+    call roughness_apply(s%particles, s%roughness, s%opt)
+    ! the SPS stress of this evaluation is used by the next one
+    if (visc >= visc_sps) call sps_update(s%particles, s%opt)
   end subroutine solver_stage
 
   !> Periodic wrap and symmetry-plane reflection of the particles.
@@ -161,7 +167,7 @@ contains
     rho_floor = -huge(1.0_wp)
     if (s%opt%boundary_density_clip == 1) rho_floor = s%opt%rho0
     nu_dt = 0.0_wp
-    if (s%opt%viscosity == visc_laminar) nu_dt = s%opt%nu0
+    if (s%opt%viscosity >= visc_laminar) nu_dt = s%opt%nu0 + maxval(s%particles%nu_t)
 
     call solver_stage(s)
     dt_next = huge(1.0_wp)

@@ -1,0 +1,85 @@
+!> Sub-particle-scale (SPS) turbulence closure: a Smagorinsky eddy viscosity from the
+!> SPH velocity gradient (Gotoh et al. 2001; Dalrymple & Rogers 2006, as in SPHysics):
+!>   S = (G + G^T)/2,  |S| = sqrt(2 S:S),  nu_t = l^2 |S|,
+!>   tau/rho = 2 nu_t (S - tr(S) I / dim) - (2/3) C_I dl^2 |S|^2 I.
+!> Standard SPS: l = C_s dl. This project's modified SPS (docs/turbulence.md):
+!>   l = max(C_s dl, f l_m(z)),  l_m / H = kappa xi sqrt(1 - xi) / (1 + pi Pi xi sin(pi xi)),
+!>   xi = (z - z_datum) / H in (0, 1) (Nezu & Rodi 1986), l_m = 0 outside,
+!> so that near the bed and below the surface the closure carries the Reynolds stress of
+!> eddies the particle spacing cannot resolve. The stress computed after a force evaluation
+!> is used by the next one (one-stage lag, as upstream SPHysics).
+module sph_turbulence
+  use sph_kinds, only: wp, pi
+  use sph_options, only: options_t, visc_sps_modified
+  use sph_particles, only: particles_t, kind_fluid
+  implicit none
+  private
+  public :: sps_update, mixing_length
+
+  real(wp), parameter :: kappa = 0.41_wp
+
+contains
+
+  !> Nezu-Rodi mixing length at height z above the datum z0, depth depth, wake strength wake.
+  pure real(wp) function mixing_length(z, z0, depth, wake) result(lm)
+    real(wp), intent(in) :: z, z0, depth, wake
+    real(wp) :: xi
+    lm = 0.0_wp
+    if (.not. (depth > 0.0_wp)) return
+    xi = (z - z0) / depth
+    if (xi <= 0.0_wp .or. xi >= 1.0_wp) return
+    lm = depth * kappa * xi * sqrt(1.0_wp - xi) / (1.0_wp + pi * wake * xi * sin(pi * xi))
+  end function mixing_length
+
+  !> Eddy viscosity and SPS stress of every fluid particle from its velocity gradient.
+  subroutine sps_update(p, opt)
+    type(particles_t), intent(inout) :: p
+    type(options_t), intent(in) :: opt
+    integer :: i, a, b, d
+    real(wp) :: s(3, 3), s2, smag, trace, l, l_smag, dl, ci_term, lm
+    logical :: modified
+
+    d = p%dim
+    dl = opt%sps_dl
+    if (dl <= 0.0_wp) dl = opt%dx
+    l_smag = opt%sps_cs * dl
+    modified = opt%viscosity == visc_sps_modified
+    !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified) &
+    !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm)
+    do i = 1, p%n
+      if (p%kind(i) /= kind_fluid) then
+        p%sps_tau(:, i) = 0.0_wp
+        p%nu_t(i) = 0.0_wp
+        cycle
+      end if
+      s2 = 0.0_wp
+      trace = 0.0_wp
+      do b = 1, d
+        do a = 1, d
+          s(a, b) = 0.5_wp * (p%vel_grad(a + d * (b - 1), i) + p%vel_grad(b + d * (a - 1), i))
+          s2 = s2 + s(a, b) * s(a, b)
+        end do
+        trace = trace + s(b, b)
+      end do
+      smag = sqrt(2.0_wp * s2)
+      l = l_smag
+      if (modified) then
+        lm = opt%sps_blend * mixing_length(p%pos(d, i), opt%sps_datum, opt%sps_depth, opt%sps_wake)
+        l = max(l, lm)
+      end if
+      p%nu_t(i) = l * l * smag
+      ci_term = (2.0_wp / 3.0_wp) * opt%sps_ci * dl * dl * smag * smag
+      do b = 1, d
+        do a = 1, d
+          p%sps_tau(a + d * (b - 1), i) = 2.0_wp * p%nu_t(i) * s(a, b)
+        end do
+        p%sps_tau(b + d * (b - 1), i) = p%sps_tau(b + d * (b - 1), i) &
+          - 2.0_wp * p%nu_t(i) * trace / real(d, wp) - ci_term
+      end do
+      ! stored as stress / rho^2 (kinematic stress / rho), the form the pair term uses
+      p%sps_tau(1:d * d, i) = p%sps_tau(1:d * d, i) / p%rho(i)
+    end do
+    !$omp end parallel do
+  end subroutine sps_update
+
+end module sph_turbulence
