@@ -83,6 +83,8 @@ py.install_sources(
   'python/sphysics_rough/simulation.py',
   'python/sphysics_rough/io.py',
   'python/sphysics_rough/interpolate.py',
+  'python/sphysics_rough/roughness.py',
+  'python/sphysics_rough/uniform_flow.py',
   'python/sphysics_rough/plotting.py',
   'python/sphysics_rough/case.py',
   'python/sphysics_rough/_binding.py',

@@ -21,6 +21,9 @@ module sph_forces
     real(wp) :: eta2 = 0.0_wp    !< (0.1 h)^2, keeps 1/(r^2 + eta^2) finite
     real(wp) :: alpha = 0.0_wp   !< artificial viscosity coefficient
     real(wp) :: nu0 = 0.0_wp     !< laminar kinematic viscosity
+    real(wp) :: delta = 0.0_wp   !< density diffusion coefficient (0: off)
+    real(wp) :: delta_h_c0 = 0.0_wp       !< delta h c0
+    real(wp) :: rho0_g_over_c2 = 0.0_wp   !< rho0 |g_vertical| / c0^2, the hydrostatic density gradient
   end type pair_params_t
 
 contains

@@ -31,6 +31,7 @@ module sph_options
     real(wp) :: alpha = 0.3_wp              !< artificial viscosity coefficient
     real(wp) :: nu0 = 1.0e-6_wp             !< kinematic viscosity (laminar) [m2/s]
     real(wp) :: xsph_eps = 0.5_wp           !< XSPH coefficient
+    real(wp) :: density_diffusion = 0.0_wp  !< delta of the density diffusion term (0: off; 0.1 usual)
     real(wp) :: gravity(max_dim) = 0.0_wp   !< body force per unit mass [m/s2]
     integer :: periodic(max_dim) = 0        !< 1 where the domain is periodic along that axis
     integer :: symmetry_axis = 0            !< d > 0: a free-slip symmetry plane at domain_max(d)
@@ -124,6 +125,9 @@ contains
     end if
     if (.not. (opt%nu0 >= 0.0_wp .and. opt%nu0 <= 1.0_wp)) then
       call fail_real('nu0', opt%nu0, 'must lie in [0, 1] m2/s'); return
+    end if
+    if (.not. (opt%density_diffusion >= 0.0_wp .and. opt%density_diffusion <= 1.0_wp)) then
+      call fail_real('density_diffusion', opt%density_diffusion, 'must lie in [0, 1]'); return
     end if
     if (.not. (opt%xsph_eps >= 0.0_wp .and. opt%xsph_eps <= 1.0_wp)) then
       call fail_real('xsph_eps', opt%xsph_eps, 'must lie in [0, 1]'); return

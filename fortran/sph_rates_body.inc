@@ -24,6 +24,7 @@ logical :: seam_i
 ! per-thread scratch of the three passes, one slot per list entry
 integer :: jl(g%max_nb)
 real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb), t_drho(g%max_nb), t_acc(ndim, g%max_nb), t_xsph(ndim, g%max_nb), &
+            t_f(g%max_nb), ddt, drho_h, &
             t_vmax(g%max_nb)
 
 period = g%period(1:ndim)
@@ -33,7 +34,7 @@ sc = g%sym_coord
 !$omp parallel do default(none) schedule(static) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, vel_grad, period, inv_period, sa, sc) &
-!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad) &
+!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad, t_f, ddt, drho_h) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
 !$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
 !$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, seam_i)
@@ -136,7 +137,21 @@ do i = 1, n
         ! XSPH (Monaghan 1989): v_hat_i = -sum_j m_j v_ij W_ij / rho_bar
         t_xsph(:, k) = (mass(j) * w * inv_rho_bar) * dv
         t_vmax(k) = vdotr * inv_r2eta
+        t_f(k) = f
       end do
+      if (prm%delta > 0.0_wp) then
+        ! density diffusion (Molteni & Colagrossi 2009) between fluid particles, on the density
+        ! minus its hydrostatic part (Fourtakas et al. 2019) so that it does not flatten the
+        ! hydrostatic profile: + delta h c0 sum_j 2 (rho_ji - rho^H_ji) r_ji.grad W / (r^2+eta^2) V_j
+        do k = 1, m
+          j = jl(k)
+          if (kind(j) /= kind_fluid) cycle
+          drho_h = prm%rho0_g_over_c2 * drl(ndim, k)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
+          ddt = prm%delta_h_c0 * 2.0_wp * (rho(j) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
+                / (r2l(k) + prm%eta2) * (mass(j) / rho(j))
+          t_drho(k) = t_drho(k) + ddt
+        end do
+      end if
       ! pass 3: the sums, in list order
       do k = 1, m
         drho_i = drho_i + t_drho(k)

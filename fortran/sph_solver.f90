@@ -102,6 +102,9 @@ contains
       s%pair%eta2 = (0.1_wp * opt%h)**2
       s%pair%alpha = opt%alpha
       s%pair%nu0 = opt%nu0
+      s%pair%delta = opt%density_diffusion
+      s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
+      s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
       call wrap_domain(s)
       call eos_update(s%eos, p)
       p%vel(:, 1:p%n) = merge(p%vel(:, 1:p%n), 0.0_wp, spread(p%kind(1:p%n) == kind_fluid, 1, opt%dim))
@@ -123,7 +126,7 @@ contains
     call add_body_force(s%particles, s%opt%gravity)
     call roughness_apply(s%particles, s%roughness, s%opt)
     ! the SPS stress of this evaluation is used by the next one
-    if (visc >= visc_sps) call sps_update(s%particles, s%opt)
+    if (visc >= visc_sps) call sps_update(s%particles, s%opt, s%grid, s%kernel)
   end subroutine solver_stage
 
   !> Periodic wrap and symmetry-plane reflection of the particles.

@@ -6,12 +6,17 @@
 !>   l = max(C_s dl, f l_m(z)),  l_m / H = kappa xi sqrt(1 - xi) / (1 + pi Pi xi sin(pi xi)),
 !>   xi = (z - z_datum) / H in (0, 1) (Nezu & Rodi 1986), l_m = 0 outside,
 !> so that near the bed and below the surface the closure carries the Reynolds stress of
-!> eddies the particle spacing cannot resolve. The stress computed after a force evaluation
+!> eddies the particle spacing cannot resolve. The mixing-length part uses the strain rate
+!> averaged over the kernel (Shepard): a mixing-length model is a model of the mean shear,
+!> and particle-scale noise in |S| would otherwise become eddy viscosity (a disordered
+!> particle arrangement then brakes the flow). The stress computed after a force evaluation
 !> is used by the next one (one-stage lag, as upstream SPHysics).
 module sph_turbulence
-  use sph_kinds, only: wp, pi
-  use sph_options, only: options_t, visc_sps_modified
+  use sph_kinds, only: wp, pi, max_dim
+  use sph_options, only: options_t, visc_sps_modified, kernel_cubic, kernel_wendland
   use sph_particles, only: particles_t, kind_fluid
+  use sph_kernels, only: kernel_t
+  use sph_neighbours, only: grid_t, grid_near_seam
   implicit none
   private
   public :: sps_update, mixing_length
@@ -32,9 +37,11 @@ contains
   end function mixing_length
 
   !> Eddy viscosity and SPS stress of every fluid particle from its velocity gradient.
-  subroutine sps_update(p, opt)
+  subroutine sps_update(p, opt, g, ker)
     type(particles_t), intent(inout) :: p
     type(options_t), intent(in) :: opt
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
     integer :: i, a, b, d
     real(wp) :: s(3, 3), s2, smag, trace, l, l_smag, dl, ci_term, lm
     logical :: modified
@@ -44,6 +51,9 @@ contains
     if (dl <= 0.0_wp) dl = opt%dx
     l_smag = opt%sps_cs * dl
     modified = opt%viscosity == visc_sps_modified
+    ! |S| of every particle into rwork(1:n); its kernel average into rwork(n+1:2n)
+    call strain_magnitude(p)
+    if (modified) call smooth_field(p, g, ker, p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n))
     !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified) &
     !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm)
     do i = 1, p%n
@@ -63,11 +73,11 @@ contains
       end do
       smag = sqrt(2.0_wp * s2)
       l = l_smag
+      p%nu_t(i) = l * l * smag
       if (modified) then
         lm = opt%sps_blend * mixing_length(p%pos(d, i), opt%sps_datum, opt%sps_depth, opt%sps_wake)
-        l = max(l, lm)
+        if (lm > l_smag) p%nu_t(i) = lm * lm * p%rwork(p%n + i)
       end if
-      p%nu_t(i) = l * l * smag
       ci_term = (2.0_wp / 3.0_wp) * opt%sps_ci * dl * dl * smag * smag
       do b = 1, d
         do a = 1, d
@@ -81,5 +91,60 @@ contains
     end do
     !$omp end parallel do
   end subroutine sps_update
+
+  !> rwork(i) = |S| of particle i.
+  subroutine strain_magnitude(p)
+    type(particles_t), intent(inout) :: p
+    integer :: i, a, b, d
+    real(wp) :: s2, sab
+    d = p%dim
+    !$omp parallel do default(none) shared(p, d) private(i, a, b, s2, sab)
+    do i = 1, p%n
+      s2 = 0.0_wp
+      do b = 1, d
+        do a = 1, d
+          sab = 0.5_wp * (p%vel_grad(a + d * (b - 1), i) + p%vel_grad(b + d * (a - 1), i))
+          s2 = s2 + sab * sab
+        end do
+      end do
+      p%rwork(i) = sqrt(2.0_wp * s2)
+    end do
+    !$omp end parallel do
+  end subroutine strain_magnitude
+
+  !> Kernel (Shepard) average of a fluid field over the neighbour list.
+  subroutine smooth_field(p, g, ker, field, out)
+    type(particles_t), intent(in) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    real(wp), intent(in) :: field(:)
+    real(wp), intent(out) :: out(:)
+    if (p%dim == 2 .and. ker%kind == kernel_cubic) call smooth_2d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
+      call smooth_2d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 3 .and. ker%kind == kernel_cubic) call smooth_3d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
+      call smooth_3d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+  end subroutine smooth_field
+
+  subroutine smooth_2d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
+    include 'sph_smooth_body.inc'
+  end subroutine smooth_2d_cubic
+
+  subroutine smooth_2d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
+    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
+    include 'sph_smooth_body.inc'
+  end subroutine smooth_2d_wendland
+
+  subroutine smooth_3d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
+    include 'sph_smooth_body.inc'
+  end subroutine smooth_3d_cubic
+
+  subroutine smooth_3d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
+    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
+    include 'sph_smooth_body.inc'
+  end subroutine smooth_3d_wendland
 
 end module sph_turbulence

@@ -19,7 +19,7 @@ BAD = [
     ({"time.cfl": 1.5}, "time.cfl"),
     ({"time.cfl": 0.0}, "time.cfl"),
     ({"physics.h_coefficient": 0.2}, "physics.h_coefficient"),   # too few neighbours per cell
-    ({"physics.viscosity": "sps"}, "physics.viscosity"),
+    ({"physics.viscosity": "smagorinsky"}, "physics.viscosity"),
     ({"time.integrator": "euler"}, "time.integrator"),
     ({"time.dt": 0.01}, "time.dt"),                              # acoustic limit
     ({"physics.alpha": -1.0}, "physics.alpha"),

@@ -73,3 +73,7 @@ def test_cli_lists_and_runs_a_case(tmp_path, capsys):
     assert (tmp_path / "snapshot_final.png").stat().st_size > 1000
     assert (tmp_path / "diagnostics.h5").exists()
     assert main(["no_such_case"]) == 2
+    again = ["still_water", "--quick", "--until", "0.01", "--out", str(tmp_path), "--no-progress"]
+    assert main(again) == 2                      # never mixes with (or silently deletes) an earlier run
+    assert main(again + ["--overwrite"]) == 0
+    assert len(io.list_snapshots(tmp_path)) == 2  # only the new run's snapshots remain

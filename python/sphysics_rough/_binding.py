@@ -12,7 +12,7 @@ import numpy as np
 from . import core as _core
 
 KERNEL_CODES = {"cubic": 1, "wendland": 2}
-VISCOSITY_CODES = {"artificial": 1, "laminar": 2}
+VISCOSITY_CODES = {"artificial": 1, "laminar": 2, "sps": 3, "sps_modified": 4}
 INTEGRATOR_CODES = {"predictor_corrector": 1, "symplectic": 2}
 N_DIAGNOSTICS = 12
 DIAGNOSTIC_NAMES = ("mass", "kinetic_energy", "potential_energy", "momentum_x", "momentum_y",
@@ -58,6 +58,15 @@ class CoreSolver:
             _api().api_advance(self._s, float(t_end), int(max_steps))
         except RuntimeError as exc:
             raise SimulationError(str(exc).strip()) from None
+
+    def set_drag_profile(self, z, af) -> None:
+        """The bed frontal-area profile a_f(z) of the drag term (uniformly spaced z)."""
+        z = np.ascontiguousarray(z, dtype=np.float64)
+        af = np.ascontiguousarray(af, dtype=np.float64)
+        try:
+            _api().api_set_drag_profile(self._s, z, af)
+        except RuntimeError as exc:
+            raise ValueError(str(exc).strip()) from None
 
     def diagnostics(self) -> dict[str, float]:
         out = np.zeros(N_DIAGNOSTICS, dtype=np.float64, order="F")

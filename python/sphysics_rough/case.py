@@ -3,15 +3,18 @@
     python -m sphysics_rough.case --list
     python -m sphysics_rough.case dambreak --quick
     python -m sphysics_rough.case still_water --out runs/sw --set time.end_time=2.0
+    python -m sphysics_rough.case condition8 [--preset accurate | --dim 3]
 """
 from __future__ import annotations
 
 import argparse
+import json
+import math
 import sys
 import time
 from pathlib import Path
 
-from . import io, plotting
+from . import io, plotting, uniform_flow
 from ._binding import SimulationError
 from .config import CaseConfig
 from .simulation import Simulation
@@ -30,7 +33,8 @@ def available_cases() -> dict[str, Path]:
     return {p.stem: p for p in sorted(cases_dir().glob("*.toml"))}
 
 
-def load_case(name: str, quick: bool = False, overrides: dict | None = None) -> CaseConfig:
+def load_case(name: str, quick: bool = False, overrides: dict | None = None, preset: str | None = None,
+              dim: int | None = None) -> CaseConfig:
     """A case by name (from cases/) or by path to a TOML file, optionally its quick variant."""
     path = Path(name)
     if not (path.suffix == ".toml" and path.is_file()):
@@ -40,6 +44,15 @@ def load_case(name: str, quick: bool = False, overrides: dict | None = None) -> 
                              f"(or give a path to a .toml file)")
         path = cases[name]
     cfg = CaseConfig.from_toml(path)
+    if dim is not None and dim != cfg.dim:
+        # a case offers another dimension through its preset of that name ("3d")
+        key = f"{dim}d"
+        if key not in cfg.presets:
+            raise ValueError(f"dim = {dim} is not offered by case {cfg.name!r}: its presets are "
+                             f"{', '.join(cfg.presets) or 'none'}")
+        cfg = cfg.preset(key)
+    if preset:
+        cfg = cfg.preset(preset)
     if quick:
         cfg = cfg.quick_variant()
     if overrides:
@@ -61,6 +74,21 @@ def _parse_value(text: str):
     return text
 
 
+# measured throughput on this project's 2-vCPU machine kind (tools/bench*.py), M particle-steps/s
+EXPECTED_RATE = {2: 1.2e6, 3: 0.3e6}
+
+
+def expected_cost(cfg: CaseConfig, n_particles: int) -> str:
+    """A one-line estimate of steps and wall time, printed before a run starts."""
+    gmax = max(abs(c) for c in cfg.gravity_vector)
+    dt = cfg.time.cfl * min(cfg.h / cfg.c0, math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
+        else cfg.time.dt
+    steps = cfg.time.end_time / dt
+    wall = n_particles * steps / EXPECTED_RATE[cfg.dim]
+    return (f"expected cost: {n_particles} particles x ~{steps:,.0f} steps (dt ~ {dt:.2g} s) = "
+            f"{n_particles * steps / 1e6:,.0f} M particle-steps, ~{wall / 60:.1f} min on 2 cores")
+
+
 def make_figures(cfg: CaseConfig, run_dir: Path, sim: Simulation) -> list[Path]:
     """The standard figures of a run: last snapshot, diagnostics and, for a dam break, the front."""
     diag = sim.diagnostics()
@@ -71,6 +99,19 @@ def make_figures(cfg: CaseConfig, run_dir: Path, sim: Simulation) -> list[Path]:
     if cfg.geometry.type == "dambreak":
         g = cfg.geometry
         out += plotting.plot_dambreak_front(diag, g.column_length, g.fill_depth, g.length, run_dir / "front")
+    if cfg.geometry.type == "rough_channel" and len(diag) > 2:
+        t_avg = 0.5 * float(diag.time.iloc[-1])
+        profile = uniform_flow.mean_velocity_profile(run_dir, cfg, t_from=t_avg)
+        io.atomic_text(run_dir / "velocity_profile.csv", profile.to_csv(index=False))
+        out += plotting.plot_uniform_flow(profile, diag, cfg, run_dir / "velocity_profile", average_from=t_avg)
+        summ = uniform_flow.summary(cfg, diag, average_from=t_avg)
+        summ.update(particles=sim.n_particles, steps=sim.step, simulated_s=sim.time)
+        io.atomic_text(run_dir / "summary.json", json.dumps(summ, indent=2) + "\n")
+        steady = summ["steady_since_s"]
+        print(f"uniform flow: U = {summ['bulk_u_sim']:.4f} m/s (measured {summ['bulk_u_measured']:g}, "
+              f"error {100 * summ['bulk_u_error']:+.1f} %), u*_total = {summ['u_star_total']:.4f} m/s "
+              f"(sqrt(ghS) = {summ['u_star_uniform']:.4f}, measured {summ['u_star_measured']:g}); "
+              + (f"steady since t = {steady:g} s" if steady is not None else "not yet steady"))
     return out
 
 
@@ -79,6 +120,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
     ap.add_argument("--list", action="store_true", help="list the available cases and exit")
     ap.add_argument("--quick", action="store_true", help="the coarse, short variant of the case")
+    ap.add_argument("--preset", default=None, help="a named variant of the case (e.g. accurate)")
+    ap.add_argument("--dim", type=int, default=None, choices=(2, 3), help="run the case's 2D or 3D variant")
     ap.add_argument("--out", type=Path, default=None, help="run folder (default runs/NAME[-quick])")
     ap.add_argument("--until", type=float, default=None, help="simulated end time [s]")
     ap.add_argument("--output-every", type=float, default=None, help="snapshot interval [s]")
@@ -86,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a case parameter, e.g. --set geometry.dx=0.02 (repeatable)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ap.add_argument("--overwrite", action="store_true",
+                    help="replace the outputs of an earlier run in the run folder (default: refuse)")
     args = ap.parse_args(argv)
 
     if args.list:
@@ -102,14 +147,24 @@ def main(argv: list[str] | None = None) -> int:
         key, value = item.split("=", 1)
         overrides[key.strip()] = _parse_value(value.strip())
     try:
-        cfg = load_case(args.name, quick=args.quick, overrides=overrides)
-        run_dir = args.out or Path("runs") / (cfg.name + ("-quick" if args.quick else ""))
+        cfg = load_case(args.name, quick=args.quick, overrides=overrides, preset=args.preset, dim=args.dim)
+        tag = "".join(f"-{t}" for t in (args.preset, f"{args.dim}d" if args.dim else None,
+                                         "quick" if args.quick else None) if t)
+        run_dir = args.out or Path("runs") / (cfg.name + tag)
         sim = Simulation(cfg, threads=args.threads)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    old = sorted((run_dir / "snapshots").glob("snap_*.h5")) if (run_dir / "snapshots").is_dir() else []
+    if old and not args.overwrite:
+        print(f"error: {run_dir} already holds {len(old)} snapshots of an earlier run: choose another "
+              f"--out, or pass --overwrite to replace them", file=sys.stderr)
+        return 2
+    for p in old:
+        p.unlink()
     print(f"{cfg.name}: {sim.n_particles} particles ({sim.initial.n_fluid} fluid), dim {cfg.dim}, "
           f"dx = {cfg.geometry.dx:g} m, h = {cfg.h:.4g} m, c0 = {cfg.c0:.3g} m/s -> {run_dir}")
+    print(expected_cost(cfg, sim.n_particles))
     t0 = time.perf_counter()
     status = 0
     try:

@@ -25,9 +25,11 @@ except ModuleNotFoundError:  # pragma: no cover
 GRAVITY = 9.81
 
 KERNELS = ("cubic", "wendland")
-VISCOSITIES = ("artificial", "laminar")
+VISCOSITIES = ("artificial", "laminar", "sps", "sps_modified")
 INTEGRATORS = ("predictor_corrector", "symplectic")
-GEOMETRIES = ("box_tank", "dambreak", "periodic_channel")
+GEOMETRIES = ("box_tank", "dambreak", "periodic_channel", "rough_channel")
+BEDS = ("flat", "drag", "spheres", "spheres+drag")
+INITIAL = ("rest", "log_law")
 LATTICES = ("sc", "bcc")
 
 
@@ -135,6 +137,11 @@ class PhysicsConfig(_Section):
     gravity: list = _field([0.0, -GRAVITY], lo=-1e3, hi=1e3, doc="body force per unit mass [m/s2]")
     slope: float = _field(0.0, lo=0.0, hi=0.5, doc="bed slope S: gravity tilted by atan(S) along +x")
     xsph_eps: float = _field(0.5, lo=0.0, hi=1.0)
+    density_diffusion: float = _field(0.0, lo=0.0, hi=1.0, doc="delta-SPH coefficient (0: off; 0.1 usual)")
+    sps_cs: float = _field(0.12, lo=0.0, hi=1.0, doc="Smagorinsky constant C_s")
+    sps_ci: float = _field(0.0066, lo=0.0, hi=1.0, doc="isotropic SPS constant C_I")
+    sps_blend: float = _field(1.0, lo=0.0, hi=10.0, doc="modified SPS: factor f on the mixing length")
+    sps_wake: float = _field(0.2, lo=0.0, hi=1.0, doc="modified SPS: Coles wake strength in l_m")
 
 
 @dataclass
@@ -157,6 +164,38 @@ class TimeConfig(_Section):
 
 
 @dataclass
+class BedConfig(_Section):
+    """The rough bed of a rough_channel: two layers of hexagonally packed spheres, resolved
+    as boundary particles and/or represented by a drag force (sphysics_rough.roughness)."""
+
+    _section = "bed"
+    type: str = _field("spheres+drag", choices=BEDS, doc="flat: smooth floor; drag: flat floor + drag "
+                       "layer; spheres: resolved spheres; spheres+drag: both")
+    sphere_diameter: float = _field(0.025, lo=1e-4, hi=1.0, doc="D [m]")
+    layers: int = _field(2, lo=2, hi=2, doc="sphere layers (the flume has 2)")
+    datum_below_crest: float = _field(0.25, lo=0.0, hi=1.0, doc="zero datum below the crest, in D")
+    drag_cd: float = _field(0.76, lo=0.0, hi=10.0, doc="C_D (0.76: bed-mounted sphere, Schmeeckle 2007)")
+    drag_fraction: float = _field(1.0, lo=0.0, hi=1.0, doc="share of the packing's frontal area in the drag")
+    wall_drag_cd: float = _field(0.0, lo=0.0, hi=10.0, doc="side-wall drag coefficient (0: smooth glass)")
+    wall_drag_thickness: float = _field(0.0, lo=0.0, hi=0.1, doc="side-wall drag layer thickness [m]")
+
+
+@dataclass
+class FlowConfig(_Section):
+    """Initial state of a rough channel and the measured values it is compared with."""
+
+    _section = "flow"
+    initial: str = _field("log_law", choices=INITIAL, doc="rest, or the rough log law with u_star, ks")
+    u_star: float = _field(0.0, lo=0.0, hi=1.0, doc="shear velocity for the initial profile; 0: sqrt(g h S)")
+    ks: float = _field(0.022, lo=1e-5, hi=1.0, doc="equivalent roughness for the initial profile [m]")
+    measured_u: float = _field(0.0, lo=0.0, hi=10.0, doc="reported bulk velocity U [m/s] (Table 3.1)")
+    measured_u_star: float = _field(0.0, lo=0.0, hi=1.0, doc="reported u* [m/s]")
+    measured_ks: float = _field(0.0, lo=0.0, hi=1.0, doc="reported ks [m]")
+    measured_q: float = _field(0.0, lo=0.0, hi=10.0, doc="reported discharge Q [m3/s]")
+    condition: int = _field(0, lo=0, hi=8, doc="Table 3.1 condition number (0: none)")
+
+
+@dataclass
 class CaseConfig:
     """A complete case: name, dimension and the three sections."""
 
@@ -166,7 +205,10 @@ class CaseConfig:
     geometry: GeometryConfig = field(default_factory=GeometryConfig)
     physics: PhysicsConfig = field(default_factory=PhysicsConfig)
     time: TimeConfig = field(default_factory=TimeConfig)
+    bed: BedConfig = field(default_factory=BedConfig)
+    flow: FlowConfig = field(default_factory=FlowConfig)
     quick: dict = field(default_factory=dict)
+    presets: dict = field(default_factory=dict)
 
     def __post_init__(self):
         self.validate()
@@ -190,8 +232,21 @@ class CaseConfig:
         return g
 
     @property
+    def datum(self) -> float:
+        """z of the zero datum: the brief's datum in a sphere bed, else the floor z = 0."""
+        if self.geometry.type != "rough_channel" or self.bed.type == "flat":
+            return 0.0
+        from .roughness import datum_z
+        return datum_z(self.bed.sphere_diameter, self.bed.layers, self.bed.datum_below_crest)
+
+    @property
+    def surface(self) -> float:
+        """z of the still free surface: the datum plus the flow depth."""
+        return self.datum + self.geometry.fill_depth
+
+    @property
     def h_swl(self) -> float:
-        return self.physics.h_swl if self.physics.h_swl > 0 else self.geometry.fill_depth
+        return self.physics.h_swl if self.physics.h_swl > 0 else self.surface
 
     @property
     def c0(self) -> float:
@@ -205,7 +260,7 @@ class CaseConfig:
     def validate(self) -> None:
         if self.dim not in (2, 3):
             raise ValueError(f"dim = {self.dim!r} is not allowed: must be 2 or 3")
-        for section in (self.geometry, self.physics, self.time):
+        for section in (self.geometry, self.physics, self.time, self.bed, self.flow):
             section.validate_fields()
         g, ph, t = self.geometry, self.physics, self.time
         if len(ph.gravity) != self.dim:
@@ -233,9 +288,9 @@ class CaseConfig:
             if self.dim == 3 and g.column_width > g.width:
                 raise ValueError(f"geometry.column_width = {g.column_width!r} puts fluid outside the "
                                  f"tank: must be <= geometry.width = {g.width!r}")
-        if g.symmetry_y and (self.dim != 3 or g.type != "periodic_channel" or g.periodic_y):
+        if g.symmetry_y and (self.dim != 3 or g.type not in ("periodic_channel", "rough_channel") or g.periodic_y):
             raise ValueError(f"geometry.symmetry_y = true must be used with dim = 3, geometry.type = "
-                             f"'periodic_channel' and periodic_y = false (got dim = {self.dim}, type = "
+                             f"'periodic_channel' or 'rough_channel' and periodic_y = false (got dim = {self.dim}, type = "
                              f"{g.type!r}, periodic_y = {g.periodic_y})")
         if g.periodic_y and g.width < 6 * self.h:
             raise ValueError(f"geometry.width = {g.width!r} is too narrow for a periodic y axis: must be "
@@ -246,7 +301,22 @@ class CaseConfig:
         if g.boundary_layers * g.dx < 0.5 * self.h:
             raise ValueError(f"geometry.boundary_layers = {g.boundary_layers} is too thin for h = {self.h:g} m: "
                              f"need boundary_layers >= {math.ceil(0.5 * self.h / g.dx)}")
-        if ph.viscosity == "laminar" and not ph.nu0 > 0:
+        if g.type == "rough_channel":
+            if self.physics.slope <= 0:
+                raise ValueError(f"physics.slope = {self.physics.slope!r} is out of range: a rough channel is "
+                                 f"driven by its slope, must be in (0, 0.5]")
+            if self.bed.type != "flat":
+                from .roughness import crest_z
+                above = self.surface - crest_z(self.bed.sphere_diameter, self.bed.layers)
+                if above < 2 * g.dx:
+                    raise ValueError(f"geometry.fill_depth = {g.fill_depth!r} puts the surface {above:.4g} m above "
+                                     f"the sphere crests: must be at least 2 dx = {2 * g.dx:g} m above them "
+                                     f"(fill_depth >= {g.fill_depth - above + 2 * g.dx:.4g} m)")
+                periods = g.length / self.bed.sphere_diameter
+                if abs(periods - round(periods)) > 1e-6:
+                    raise ValueError(f"geometry.length = {g.length!r} must be a whole number of "
+                                     f"bed.sphere_diameter = {self.bed.sphere_diameter!r} (periodic bed)")
+        if ph.viscosity in ("laminar", "sps", "sps_modified") and not ph.nu0 > 0:
             raise ValueError(f"physics.nu0 = {ph.nu0!r} is out of range: must be > 0 for laminar viscosity")
         if t.output_every > t.end_time:
             raise ValueError(f"time.output_every = {t.output_every!r} is out of range: must be <= "
@@ -260,7 +330,7 @@ class CaseConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "CaseConfig":
         data = copy.deepcopy(data)
-        top = {"name", "description", "dim", "geometry", "physics", "time", "quick"}
+        top = {"name", "description", "dim", "geometry", "physics", "time", "bed", "flow", "quick", "presets"}
         unknown = sorted(set(data) - top)
         if unknown:
             raise ValueError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
@@ -275,7 +345,10 @@ class CaseConfig:
             geometry=GeometryConfig.from_dict(data.get("geometry", {}), "geometry"),
             physics=PhysicsConfig.from_dict(physics, "physics"),
             time=TimeConfig.from_dict(data.get("time", {}), "time"),
+            bed=BedConfig.from_dict(data.get("bed", {}), "bed"),
+            flow=FlowConfig.from_dict(data.get("flow", {}), "flow"),
             quick=data.get("quick", {}),
+            presets=data.get("presets", {}),
         )
 
     @classmethod
@@ -304,8 +377,18 @@ class CaseConfig:
 
     def quick_variant(self) -> "CaseConfig":
         """The coarse variant declared in the case's [quick] table."""
+        return self._apply_table(self.quick)
+
+    def preset(self, name: str) -> "CaseConfig":
+        """A named variant from the case's [presets.NAME] table (e.g. "accurate", "3d")."""
+        if name not in self.presets:
+            raise ValueError(f"preset = {name!r} is not defined for case {self.name!r}: "
+                             f"available presets are {', '.join(self.presets) or 'none'}")
+        return self._apply_table(self.presets[name])
+
+    def _apply_table(self, table: dict) -> "CaseConfig":
         flat = {}
-        for section, values in self.quick.items():
+        for section, values in table.items():
             if isinstance(values, dict):
                 for k, v in values.items():
                     flat[f"{section}.{k}"] = v
@@ -316,7 +399,7 @@ class CaseConfig:
     def to_toml(self) -> str:
         """TOML text of this configuration (stored with every run)."""
         lines = [f'name = "{self.name}"', f'description = "{self.description}"', f"dim = {self.dim}"]
-        for sec in ("geometry", "physics", "time"):
+        for sec in ("geometry", "physics", "time", "bed", "flow"):
             lines.append(f"\n[{sec}]")
             for k, v in dataclasses.asdict(getattr(self, sec)).items():
                 lines.append(f"{k} = {_toml_value(v)}")

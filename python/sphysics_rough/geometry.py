@@ -74,7 +74,8 @@ def _count(length: float, dx: float, what: str, exact: bool) -> int:
 
 
 def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float,
-           headroom: float) -> ParticleSet:
+           headroom: float, solid=None) -> ParticleSet:
+    """solid(points) -> mask: extra boundary particles inside the interior (a sphere bed)."""
     g = cfg.geometry
     dim, dx, nl = cfg.dim, g.dx, g.boundary_layers
     lo = np.array([a.lo - (nl * dx if a.wall_lo else 0.0) for a in axes])
@@ -101,6 +102,10 @@ def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float
     for d in range(dim):
         fluid &= pts[:, d] < fluid_hi[d] - tol
     boundary = ~inside
+    if solid is not None:
+        in_solid = solid(pts)
+        boundary |= in_solid
+        fluid &= ~in_solid
     keep = fluid | boundary
     pts, fluid = pts[keep], fluid[keep]
 
@@ -109,7 +114,7 @@ def _build(cfg: CaseConfig, axes: list[_Axis], fluid_hi: list[float], top: float
     rho0, c0 = cfg.physics.rho0, cfg.c0
     b = c0 * c0 * rho0 / 7.0
     g_vert = max(0.0, -cfg.gravity_vector[-1])
-    depth = np.clip(g.fill_depth - pts[:, -1], 0.0, None)
+    depth = np.clip(cfg.surface - pts[:, -1], 0.0, None)
     rho = rho0 * (1.0 + rho0 * g_vert * depth / b) ** (1.0 / 7.0)
     volume = dx ** dim * (0.5 if g.lattice == "bcc" else 1.0)
     mass = rho * volume
@@ -168,7 +173,55 @@ def periodic_channel(cfg: CaseConfig) -> ParticleSet:
     return _build(cfg, axes, fluid_hi, top=g.fill_depth, headroom=headroom)
 
 
-GENERATORS = {"box_tank": box_tank, "dambreak": dambreak, "periodic_channel": periodic_channel}
+def rough_channel(cfg: CaseConfig) -> ParticleSet:
+    """An x-periodic reach over the flume's sphere bed (bed.type "spheres", "spheres+drag"),
+    or over a flat floor at z = 0 ("flat", "drag"); still surface at datum + fill_depth.
+    3D: glass side walls at y = 0 and y = width, or the half width with a symmetry plane.
+    Initial velocity: the rough log law above the datum (flow.initial = "log_law")."""
+    from . import roughness
+
+    g, bed = cfg.geometry, cfg.bed
+    axes = [_Axis(0.0, g.length, False, False, periodic=True)]
+    width = g.width
+    if cfg.dim == 3 and g.symmetry_y:
+        width = 0.5 * g.width
+        axes.append(_Axis(0.0, width, True, False, symmetric=True))
+    elif cfg.dim == 3:
+        axes.append(_Axis(0.0, g.width, not g.periodic_y, not g.periodic_y, periodic=g.periodic_y))
+    axes.append(_Axis(0.0, cfg.surface, True, False))
+    fluid_hi = [g.length] + ([width] if cfg.dim == 3 else []) + [cfg.surface]
+    solid = None
+    if bed.type in ("spheres", "spheres+drag"):
+        if cfg.dim == 2:
+            solid = lambda pts: roughness.inside_spheres_2d(pts, bed.sphere_diameter, g.length)  # noqa: E731
+        else:
+            solid = lambda pts: roughness.inside_spheres_3d(pts, bed.sphere_diameter, g.length, width)  # noqa: E731
+    headroom = g.headroom if g.headroom > 0 else 0.5 * g.fill_depth
+    ps = _build(cfg, axes, fluid_hi, top=cfg.surface, headroom=headroom, solid=solid)
+    if cfg.flow.initial == "log_law":
+        ps.vel[:, 0] = np.where(ps.kind == FLUID, log_law_velocity(cfg, ps.pos[:, -1]), 0.0)
+    return ps
+
+
+def shear_velocity(cfg: CaseConfig) -> float:
+    """u* of the initial profile: flow.u_star, or sqrt(g h S) of uniform flow."""
+    if cfg.flow.u_star > 0:
+        return cfg.flow.u_star
+    gmag = float(np.linalg.norm(cfg.gravity_vector))
+    return float(np.sqrt(gmag * cfg.geometry.fill_depth * cfg.physics.slope))
+
+
+def log_law_velocity(cfg: CaseConfig, z) -> np.ndarray:
+    """The rough-bed log law u = u*/kappa ln(y/ks) + 8.5 u*, y = z - datum, kappa = 0.41;
+    clipped at 0 (no back-flow at the bottom of the log layer, at rest in the pores)."""
+    y = np.asarray(z, dtype=float) - cfg.datum
+    ustar, ks = shear_velocity(cfg), cfg.flow.ks
+    u = ustar / 0.41 * np.log(np.maximum(y, 1e-12) / ks) + 8.5 * ustar
+    return np.where(y > 0, np.maximum(u, 0.0), 0.0)
+
+
+GENERATORS = {"box_tank": box_tank, "dambreak": dambreak, "periodic_channel": periodic_channel,
+              "rough_channel": rough_channel}
 
 
 def generate(cfg: CaseConfig) -> ParticleSet:

@@ -93,3 +93,37 @@ def plot_dambreak_front(diag: pd.DataFrame, column_length: float, column_height:
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     return _save(fig, path)
+
+
+def plot_uniform_flow(profile: pd.DataFrame, diag: pd.DataFrame, cfg, path: str | Path,
+                      average_from: float) -> list[Path]:
+    """Left: time-averaged velocity profile against the rough log law with the measured u*
+    and ks (Table 3.1). Right: bulk velocity against time with the measured U."""
+    from .uniform_flow import rough_log_law
+
+    fl = cfg.flow
+    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    ax1.plot(profile.u, profile.y * 1000, "o", ms=4, label=f"sphysics_rough ({cfg.dim}D, t >= {average_from:g} s)")
+    if fl.measured_u_star > 0 and fl.measured_ks > 0:
+        y = np.geomspace(max(0.1 * fl.measured_ks, 1e-4), cfg.geometry.fill_depth, 60)
+        ax1.plot(rough_log_law(y, fl.measured_u_star, fl.measured_ks), y * 1000, "k-",
+                 label=f"rough log law, u* = {fl.measured_u_star:g} m/s, ks = {fl.measured_ks * 1000:g} mm")
+    ax1.set_yscale("log")
+    ax1.set_xlabel("u [m/s]")
+    ax1.set_ylabel("y above datum [mm]")
+    ax1.set_ylim(max(1.0, float(profile.y[profile.y > 0].min()) * 1000 * 0.8), cfg.geometry.fill_depth * 1000 * 1.1)
+    ax1.legend(fontsize=8, loc="upper left")
+    ax1.grid(alpha=0.3, which="both")
+    ax2.plot(diag.time, diag.bulk_u, "-", label="simulated bulk velocity (above datum)")
+    if fl.measured_u > 0:
+        ax2.axhline(fl.measured_u, color="k", ls="--", label=f"measured U = {fl.measured_u:g} m/s (Table 3.1)")
+    ax2.axvspan(average_from, diag.time.max(), color="0.9", label="averaging window")
+    ax2.set_xlabel("t [s]")
+    ax2.set_ylabel("U [m/s]")
+    ax2.legend(fontsize=8)
+    ax2.grid(alpha=0.3)
+    title = cfg.name + (f" (Table 3.1 condition {fl.condition})" if fl.condition else "")
+    fig.suptitle(f"{title}: bed {cfg.bed.type}, C_D = {cfg.bed.drag_cd:g}, closure {cfg.physics.viscosity}, "
+                 f"dx = {cfg.geometry.dx:g} m; datum {cfg.bed.datum_below_crest:g} D below the crest")
+    fig.tight_layout()
+    return _save(fig, path)

@@ -54,6 +54,7 @@ class Simulation:
         o.alpha = cfg.physics.alpha
         o.nu0 = cfg.physics.nu0
         o.xsph_eps = cfg.physics.xsph_eps
+        o.density_diffusion = cfg.physics.density_diffusion
         o.gravity[:] = 0.0
         o.gravity[:dim] = cfg.gravity_vector
         o.periodic[:] = 0
@@ -73,12 +74,40 @@ class Simulation:
         o.shepard_interval = cfg.time.shepard_every
         o.rho_min_ratio = cfg.time.rho_min_ratio
         o.rho_max_ratio = cfg.time.rho_max_ratio
+        self._load_turbulence_and_roughness(o)
         core.view("pos")[...] = ps.pos.T
         core.view("vel")[...] = ps.vel.T
         core.view("rho")[...] = ps.rho
         core.view("mass")[...] = ps.mass
         core.view("kind")[...] = ps.kind
         core.setup()
+
+    def _load_turbulence_and_roughness(self, o) -> None:
+        """SPS constants (the modified SPS measures heights from the bed datum) and the drag
+        terms; none of it costs anything unless the case selects it."""
+        cfg = self.config
+        ph, bed = cfg.physics, cfg.bed
+        o.sps_cs = ph.sps_cs
+        o.sps_ci = ph.sps_ci
+        o.sps_dl = cfg.geometry.dx
+        o.sps_blend = ph.sps_blend
+        o.sps_wake = ph.sps_wake
+        o.sps_datum = cfg.datum
+        o.sps_depth = cfg.geometry.fill_depth
+        o.drag_cd = 0.0
+        o.wall_drag_cd = 0.0
+        if cfg.geometry.type != "rough_channel":
+            return
+        if bed.type in ("drag", "spheres+drag") and bed.drag_cd > 0:
+            from .roughness import drag_profile
+            z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
+            self._core.set_drag_profile(z, af)
+            o.drag_cd = bed.drag_cd
+        if cfg.dim == 3 and bed.wall_drag_cd > 0:
+            o.wall_drag_cd = bed.wall_drag_cd
+            o.wall_drag_thickness = bed.wall_drag_thickness
+            o.wall_drag_y[0] = 0.0
+            o.wall_drag_y[1] = -1.0 if cfg.geometry.symmetry_y else cfg.geometry.width
 
     # -- state --------------------------------------------------------------------------
     @property
@@ -133,6 +162,9 @@ class Simulation:
         fluid = self._core.view("kind") == geometry.FLUID
         row["fluid_x_max"] = float(pos[0, fluid].max())
         row["fluid_z_max"] = float(pos[-1, fluid].max())
+        # bulk velocity: mean streamwise velocity of the fluid above the datum (flow depth)
+        above = fluid & (pos[-1] > self.config.datum)
+        row["bulk_u"] = float(self._core.view("vel")[0, above].mean()) if above.any() else 0.0
         row["wall_time"] = wall
         row["particle_steps_per_s"] = particle_steps_per_s
         self._diag_rows.append(row)

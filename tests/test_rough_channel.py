@@ -1,0 +1,155 @@
+"""Open-channel physics: drag-force roughness, frontal-area profile, SPS closures, the rough
+channel and the Table 3.1 condition cases."""
+import math
+
+import numpy as np
+import pytest
+
+import sphysics_rough as sr
+from sphysics_rough import roughness
+from sphysics_rough.case import available_cases, load_case
+from sphysics_rough.geometry import FLUID, ParticleSet
+
+
+# -- drag term -------------------------------------------------------------------------------
+@pytest.mark.parametrize("direction", [(1.0, 0.0), (0.6, -0.8)])
+def test_single_particle_decelerates_as_analytic_drag_solution(direction):
+    cd, af, s0 = 0.9, 120.0, 0.8                      # k s0 = 0.5 cd af s0 = 43 1/s
+    cfg = sr.CaseConfig.from_dict({
+        "dim": 2,
+        "geometry": {"type": "box_tank", "dx": 0.01, "length": 1.0, "height": 1.0, "fill_depth": 0.5},
+        "physics": {"gravity": [0.0, 0.0], "c0": 5.0},
+        "time": {"dt": 2e-6, "end_time": 0.05, "output_every": 0.05}})
+    vel = s0 * np.array([direction])
+    ps = ParticleSet(pos=np.array([[0.0, 0.0]]), vel=vel, rho=np.array([1000.0]), mass=np.array([0.1]),
+                     kind=np.array([FLUID], dtype=np.int32), domain_min=np.array([-1.0, -1.0]),
+                     domain_max=np.array([1.0, 1.0]), periodic=np.array([0, 0], dtype=np.int32))
+    sim = sr.Simulation(cfg, particles=ps)
+    sim._core.set_drag_profile([-5.0, 5.0], [af, af])  # a uniform frontal area per volume
+    sim._core.options.drag_cd = cd
+    sim._core.setup()
+    t_end = 0.05
+    sim.run(until=t_end, output_every=t_end, progress=False)
+    k = 0.5 * cd * af
+    speed_exact = s0 / (1.0 + k * s0 * sim.time)
+    v = sim.state()["vel"][0]
+    assert np.linalg.norm(v) == pytest.approx(speed_exact, rel=1e-6)
+    assert np.allclose(v / np.linalg.norm(v), direction, atol=1e-12)  # drag opposes the velocity
+
+
+# -- frontal area of the packing ---------------------------------------------------------------
+def test_frontal_area_integral_equals_sphere_count_times_cross_section():
+    d = 0.025
+    z = np.linspace(0.0, roughness.crest_z(d), 20001)
+    integral = np.trapezoid(roughness.frontal_area_density(z, d), z)
+    # independently: count the sphere centres of a periodic patch, each presents pi R^2
+    length, width = 8 * d, 6 * (math.sqrt(3) / 2) * d
+    centres = roughness.sphere_centres_3d(d, length, width)
+    inside = ((centres[:, 0] >= 0) & (centres[:, 0] < length - 1e-12)
+              & (centres[:, 1] >= 0) & (centres[:, 1] < width - 1e-12))
+    per_area = inside.sum() * math.pi * (d / 2) ** 2 / (length * width)
+    assert integral == pytest.approx(per_area, rel=1e-6)
+    assert integral == pytest.approx(2 * math.pi / (2 * math.sqrt(3)), rel=1e-6)
+
+
+def test_frontal_area_profile_shape_and_porosity():
+    d = 0.025
+    z = np.linspace(0.0, roughness.crest_z(d), 2001)
+    phi = roughness.porosity(z, d)
+    assert np.all(phi > 0.0) and np.all(phi <= 1.0)
+    af = roughness.frontal_area_per_fluid_volume(z, d)
+    assert af[0] < 1e-3 and af[-1] < 1e-3 and af.max() > 50.0   # zero at floor and crest [1/m]
+    assert roughness.datum_z(d) == pytest.approx(d * (1 + math.sqrt(2 / 3)) - 0.25 * d)
+
+
+# -- SPS closures -------------------------------------------------------------------------------
+def shear_case(dim, viscosity):
+    geometry = {"type": "periodic_channel", "dx": 0.005, "length": 0.06, "fill_depth": 0.1, "top_wall": True}
+    gravity = [0.0] * dim
+    if dim == 3:
+        geometry.update(width=0.06, periodic_y=True)
+    return sr.CaseConfig.from_dict({
+        "dim": dim, "geometry": geometry,
+        "physics": {"viscosity": viscosity, "nu0": 1e-6, "gravity": gravity, "c0": 5.0, "sps_blend": 1.0},
+        "time": {"dt": 1e-7, "end_time": 1e-6, "output_every": 1e-6}})
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("viscosity", ["sps", "sps_modified"])
+def test_sps_eddy_viscosity_for_imposed_linear_shear(dim, viscosity):
+    cfg = shear_case(dim, viscosity)
+    sim = sr.Simulation(cfg)
+    gamma, depth = 2.0, cfg.geometry.fill_depth
+    fluid = sim.view("kind") == 0
+    sim.view("vel")[0, fluid] = gamma * (sim.view("pos")[-1, fluid] - 0.5 * depth)
+    sim.run(until=2e-7, output_every=2e-7, progress=False)
+    z = sim.view("pos")[-1]
+    interior = fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    grad = sim.view("vel_grad")[:, interior]           # d u_a / d x_b, a fastest
+    dudz = grad[dim * (dim - 1)]                       # a = x, b = vertical
+    assert np.allclose(dudz, gamma, rtol=0.03)          # the SPH gradient of a linear field
+    sym = grad.reshape(dim, dim, -1)
+    strain = 0.5 * (sym + sym.transpose(1, 0, 2))
+    s_mag = np.sqrt(2 * np.einsum("abk,abk->k", strain, strain))
+    l_smag = cfg.physics.sps_cs * cfg.geometry.dx
+    if viscosity == "sps":
+        length = np.full_like(s_mag, l_smag)
+    else:
+        xi = z[interior] / depth
+        lm = depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
+        assert np.all(lm > l_smag)                      # the mixing length dominates here
+        length = lm
+    assert np.allclose(sim.view("nu_t")[interior], length**2 * s_mag, rtol=1e-12)
+
+
+# -- the rough channel -----------------------------------------------------------------------------
+@pytest.mark.parametrize("bed", ["drag", "spheres+drag"])
+def test_tiny_rough_channel_is_stable_and_accelerates_from_rest(bed):
+    cfg = load_case("condition8", quick=True).with_overrides({
+        "flow.initial": "rest", "bed.type": bed, "time.end_time": 0.3, "time.output_every": 0.05})
+    sim = sr.Simulation(cfg)
+    assert 500 < sim.n_particles < 5000
+    if bed == "spheres+drag":
+        assert (sim.initial.kind == 1).sum() > (sim.initial.pos[:, -1] < 0).sum()   # sphere particles
+    diag = sim.run(progress=False)                      # raises on blow-up or particle loss
+    assert sim.step > 300
+    assert (diag.n_fluid == diag.n_fluid.iloc[0]).all()
+    assert diag.rho_min.min() > 0.98 * cfg.physics.rho0 and diag.rho_max.max() < 1.05 * cfg.physics.rho0
+    assert np.all(np.diff(diag.bulk_u.to_numpy()) > 0)  # accelerating from rest under the slope
+
+
+def test_log_law_start_is_close_to_the_measured_bulk_velocity():
+    cfg = load_case("condition8")
+    sim = sr.Simulation(cfg)
+    state = sim.state()
+    above = (state["kind"] == FLUID) & (state["pos"][:, -1] > cfg.datum)
+    # the log law with u* = sqrt(g h S) and the table's ks starts within 5 % of the measured U
+    assert state["vel"][above, 0].mean() == pytest.approx(cfg.flow.measured_u, rel=0.05)
+
+
+# -- condition cases --------------------------------------------------------------------------------
+def test_every_condition_loads_with_its_presets():
+    names = [f"condition{c}" for c in range(1, 9)]
+    assert set(names) <= set(available_cases())
+    for name in names:
+        cfg = load_case(name)
+        assert cfg.geometry.type == "rough_channel" and cfg.flow.condition == int(name[-1])
+        assert cfg.flow.measured_u > 0 and cfg.physics.slope > 0
+        assert load_case(name, preset="accurate").geometry.dx < cfg.geometry.dx
+        c3 = load_case(name, dim=3)
+        assert c3.dim == 3 and c3.geometry.symmetry_y
+    assert "not uniform" in load_case("condition4").description
+
+
+@pytest.mark.parametrize("overrides,name", [
+    ({"physics.slope": -0.002}, "physics.slope"),
+    ({"physics.slope": 0.0}, "physics.slope"),
+    ({"geometry.fill_depth": 0.005}, "geometry.fill_depth"),      # surface below the sphere tops
+    ({"bed.drag_cd": -0.5}, "bed.drag_cd"),
+    ({"bed.sphere_diameter": 0.03}, "geometry.length"),             # reach not a whole number of D
+    ({"bed.type": "gravel"}, "bed.type"),
+])
+def test_bad_channel_values_raise_clear_errors(overrides, name):
+    with pytest.raises(ValueError) as err:
+        load_case("condition8").with_overrides(overrides)
+    assert name in str(err.value) and "must" in str(err.value)
