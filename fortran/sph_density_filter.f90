@@ -1,5 +1,7 @@
-!> Shepard (zeroth-order) density filter, applied every N steps:
-!>   rho_i <- sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij  (self term included, fluid only).
+!> Kernel (Shepard) averages over the fluid neighbours, and the Shepard density filter:
+!>   <f>_i = sum_j V_j W_ij f_j / sum_j V_j W_ij  (self included, fluid only, V = m / rho).
+!> The Shepard filter (zeroth order), applied every N steps, is the average of the density:
+!>   rho_i <- sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij.
 !> Specialised per dimension and kernel like sph_forces.
 module sph_density_filter
   use sph_kinds, only: wp, max_dim
@@ -9,7 +11,7 @@ module sph_density_filter
   use sph_neighbours, only: grid_t, grid_near_seam
   implicit none
   private
-  public :: shepard_filter
+  public :: shepard_filter, kernel_average
 
 contains
 
@@ -18,36 +20,43 @@ contains
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
-
-    if (p%dim == 2 .and. ker%kind == kernel_cubic) &
-      call shepard_2d_cubic(p%n, p%pos, p%rho, p%mass, p%kind, g, ker, p%rwork)
-    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
-      call shepard_2d_wendland(p%n, p%pos, p%rho, p%mass, p%kind, g, ker, p%rwork)
-    if (p%dim == 3 .and. ker%kind == kernel_cubic) &
-      call shepard_3d_cubic(p%n, p%pos, p%rho, p%mass, p%kind, g, ker, p%rwork)
-    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
-      call shepard_3d_wendland(p%n, p%pos, p%rho, p%mass, p%kind, g, ker, p%rwork)
+    call kernel_average(p, g, ker, p%rho(1:p%n), p%rwork(1:p%n))
     p%rho(1:p%n) = p%rwork(1:p%n)
   end subroutine shepard_filter
 
-  subroutine shepard_2d_cubic(n, pos, rho, mass, kind, g, ker, rho_new)
+  !> Kernel (Shepard) average of a fluid field over the neighbour list.
+  subroutine kernel_average(p, g, ker, field, out)
+    type(particles_t), intent(in) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    real(wp), intent(in) :: field(:)
+    real(wp), intent(out) :: out(:)
+    if (p%dim == 2 .and. ker%kind == kernel_cubic) call average_2d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
+      call average_2d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 3 .and. ker%kind == kernel_cubic) call average_3d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
+      call average_3d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+  end subroutine kernel_average
+
+  subroutine average_2d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
-    include 'sph_shepard_body.inc'
-  end subroutine shepard_2d_cubic
+    include 'sph_kernel_average_body.inc'
+  end subroutine average_2d_cubic
 
-  subroutine shepard_2d_wendland(n, pos, rho, mass, kind, g, ker, rho_new)
+  subroutine average_2d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
-    include 'sph_shepard_body.inc'
-  end subroutine shepard_2d_wendland
+    include 'sph_kernel_average_body.inc'
+  end subroutine average_2d_wendland
 
-  subroutine shepard_3d_cubic(n, pos, rho, mass, kind, g, ker, rho_new)
+  subroutine average_3d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
-    include 'sph_shepard_body.inc'
-  end subroutine shepard_3d_cubic
+    include 'sph_kernel_average_body.inc'
+  end subroutine average_3d_cubic
 
-  subroutine shepard_3d_wendland(n, pos, rho, mass, kind, g, ker, rho_new)
+  subroutine average_3d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
-    include 'sph_shepard_body.inc'
-  end subroutine shepard_3d_wendland
+    include 'sph_kernel_average_body.inc'
+  end subroutine average_3d_wendland
 
 end module sph_density_filter

@@ -12,11 +12,12 @@
 !> particle arrangement then brakes the flow). The stress computed after a force evaluation
 !> is used by the next one (one-stage lag, as upstream SPHysics).
 module sph_turbulence
-  use sph_kinds, only: wp, pi, max_dim
-  use sph_options, only: options_t, visc_sps_modified, kernel_cubic, kernel_wendland
+  use sph_kinds, only: wp, pi
+  use sph_options, only: options_t, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_neighbours, only: grid_t
+  use sph_density_filter, only: kernel_average
   implicit none
   private
   public :: sps_update, mixing_length
@@ -53,7 +54,7 @@ contains
     modified = opt%viscosity == visc_sps_modified
     ! |S| of every particle into rwork(1:n); its kernel average into rwork(n+1:2n)
     call strain_magnitude(p)
-    if (modified) call smooth_field(p, g, ker, p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n))
+    if (modified) call kernel_average(p, g, ker, p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n))
     !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified) &
     !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm)
     do i = 1, p%n
@@ -111,40 +112,5 @@ contains
     end do
     !$omp end parallel do
   end subroutine strain_magnitude
-
-  !> Kernel (Shepard) average of a fluid field over the neighbour list.
-  subroutine smooth_field(p, g, ker, field, out)
-    type(particles_t), intent(in) :: p
-    type(grid_t), intent(in) :: g
-    type(kernel_t), intent(in) :: ker
-    real(wp), intent(in) :: field(:)
-    real(wp), intent(out) :: out(:)
-    if (p%dim == 2 .and. ker%kind == kernel_cubic) call smooth_2d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
-      call smooth_2d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 3 .and. ker%kind == kernel_cubic) call smooth_3d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
-      call smooth_3d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-  end subroutine smooth_field
-
-  subroutine smooth_2d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
-    include 'sph_smooth_body.inc'
-  end subroutine smooth_2d_cubic
-
-  subroutine smooth_2d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
-    include 'sph_smooth_body.inc'
-  end subroutine smooth_2d_wendland
-
-  subroutine smooth_3d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
-    include 'sph_smooth_body.inc'
-  end subroutine smooth_3d_cubic
-
-  subroutine smooth_3d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
-    include 'sph_smooth_body.inc'
-  end subroutine smooth_3d_wendland
 
 end module sph_turbulence
