@@ -102,7 +102,9 @@ def plot_uniform_flow(profile: pd.DataFrame, diag: pd.DataFrame, cfg, path: str 
     from .uniform_flow import rough_log_law
 
     fl = cfg.flow
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.2))
+    budget = "force_drag" in diag
+    fig, axes = plt.subplots(1, 3 if budget else 2, figsize=(16 if budget else 11, 4.2))
+    ax1, ax2 = axes[0], axes[1]
     ax1.plot(profile.u, profile.y * 1000, "o", ms=4, label=f"sphysics_rough ({cfg.dim}D, t >= {average_from:g} s)")
     if fl.measured_u_star > 0 and fl.measured_ks > 0:
         y = np.geomspace(max(0.1 * fl.measured_ks, 1e-4), cfg.geometry.fill_depth, 60)
@@ -122,6 +124,16 @@ def plot_uniform_flow(profile: pd.DataFrame, diag: pd.DataFrame, cfg, path: str 
     ax2.set_ylabel("U [m/s]")
     ax2.legend(fontsize=8)
     ax2.grid(alpha=0.3)
+    if budget:
+        ax3 = axes[2]
+        ax3.plot(diag.time, diag.force_gravity, "k-", label="gravity (g S x water per bed area)")
+        ax3.plot(diag.time, -diag.force_drag, label="bed drag")
+        ax3.plot(diag.time, -diag.force_boundary, label="boundary particles (floor, spheres, walls)")
+        ax3.set_xlabel("t [s]")
+        ax3.set_ylabel("streamwise force / (rho x bed area) [m2/s2]")
+        ax3.set_title("momentum budget (resistances positive)", fontsize=9)
+        ax3.legend(fontsize=8)
+        ax3.grid(alpha=0.3)
     title = cfg.name + (f" (Table 3.1 condition {fl.condition})" if fl.condition else "")
     fig.suptitle(f"{title}: bed {cfg.bed.type}, C_D = {cfg.bed.drag_cd:g}, closure {cfg.physics.viscosity}, "
                  f"dx = {cfg.geometry.dx:g} m; datum {cfg.bed.datum_below_crest:g} D below the crest")

@@ -165,10 +165,37 @@ class Simulation:
         # bulk velocity: mean streamwise velocity of the fluid above the datum (flow depth)
         above = fluid & (pos[-1] > self.config.datum)
         row["bulk_u"] = float(self._core.view("vel")[0, above].mean()) if above.any() else 0.0
+        if self.config.geometry.type == "rough_channel":
+            row.update(self._momentum_budget(fluid))
         row["wall_time"] = wall
         row["particle_steps_per_s"] = particle_steps_per_s
         self._diag_rows.append(row)
         return row
+
+    def _momentum_budget(self, fluid) -> dict:
+        """Streamwise forces on the fluid per unit bed area and density [m2/s2], from the rates
+        of the last force evaluation: gravity, bed drag, and the rest, which (pair forces
+        between fluid particles cancelling) is the force of the boundary particles."""
+        from .roughness import drag_profile
+
+        cfg, core = self.config, self._core
+        m = core.view("mass")[fluid]
+        vel = core.view("vel")[:, fluid]
+        gravity = m.sum() * cfg.gravity_vector[0]
+        total = float((m * core.view("acc")[0, fluid]).sum())
+        drag = 0.0
+        if cfg.bed.type in ("drag", "spheres+drag") and cfg.bed.drag_cd > 0:
+            z_tab, af_tab = drag_profile(cfg.bed.sphere_diameter, cfg.bed.layers, scale=cfg.bed.drag_fraction)
+            af = np.interp(core.view("pos")[-1, fluid], z_tab, af_tab, left=0.0, right=0.0)
+            speed = np.sqrt((vel * vel).sum(axis=0))
+            drag = float(-(0.5 * cfg.bed.drag_cd * af * speed * vel[0] * m).sum())
+        area = cfg.geometry.length * (cfg.geometry.width * (0.5 if cfg.geometry.symmetry_y else 1.0)
+                                      if cfg.dim == 3 else 1.0)
+        scale = 1.0 / (area * cfg.physics.rho0)
+        if self.step == 0:   # no force evaluation yet
+            return {"force_gravity": gravity * scale, "force_drag": float("nan"), "force_boundary": float("nan")}
+        return {"force_gravity": gravity * scale, "force_drag": drag * scale,
+                "force_boundary": (total - gravity - drag) * scale}
 
     # -- running ------------------------------------------------------------------------
     def run(self, until: float | None = None, output_every: float | None = None,
