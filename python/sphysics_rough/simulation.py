@@ -237,9 +237,10 @@ class Simulation:
                 wall = _time.perf_counter() - wall_start
                 rate = n * (self.step - step_start) / wall if wall > 0 else 0.0
                 if bar is not None:
-                    bar.update(self.time - last_t)
+                    # the last step may end just past `until`: keep the bar within its total
+                    bar.update(max(0.0, min(self.time, until) - last_t))
                     bar.set_postfix_str(f"step {self.step}, {rate / 1e6:.2f} M particle-steps/s", refresh=False)
-                last_t = self.time
+                last_t = min(self.time, until)
                 if self.time >= target - 1e-9 * self.dt:
                     if target >= next_output - 1e-12:
                         next_output += output_every
