@@ -12,6 +12,7 @@ equilibrium one. Boundary particles below the free surface get the same law.
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,7 +164,7 @@ def periodic_channel(cfg: CaseConfig) -> ParticleSet:
     g = cfg.geometry
     axes = [_Axis(0.0, g.length, False, False, periodic=True)]
     if cfg.dim == 3 and g.symmetry_y:
-        axes.append(_Axis(0.0, 0.5 * g.width, True, False, symmetric=True))
+        axes.append(_Axis(0.0, _half_width(cfg), True, False, symmetric=True))
     elif cfg.dim == 3:
         axes.append(_Axis(0.0, g.width, not g.periodic_y, not g.periodic_y, periodic=g.periodic_y))
     axes.append(_Axis(0.0, g.fill_depth, True, g.top_wall))
@@ -184,7 +185,7 @@ def rough_channel(cfg: CaseConfig) -> ParticleSet:
     axes = [_Axis(0.0, g.length, False, False, periodic=True)]
     width = g.width
     if cfg.dim == 3 and g.symmetry_y:
-        width = 0.5 * g.width
+        width = _half_width(cfg)
         axes.append(_Axis(0.0, width, True, False, symmetric=True))
     elif cfg.dim == 3:
         axes.append(_Axis(0.0, g.width, not g.periodic_y, not g.periodic_y, periodic=g.periodic_y))
@@ -201,6 +202,17 @@ def rough_channel(cfg: CaseConfig) -> ParticleSet:
     if cfg.flow.initial == "log_law":
         ps.vel[:, 0] = np.where(ps.kind == FLUID, log_law_velocity(cfg, ps.pos[:, -1]), 0.0)
     return ps
+
+
+def _half_width(cfg: CaseConfig) -> float:
+    """Half the channel width, as a whole number of particle rows between the wall and the
+    symmetry plane (the flume's 0.2295 m is not a multiple of most spacings); a change is reported."""
+    g = cfg.geometry
+    half = max(1, round(0.5 * g.width / g.dx)) * g.dx
+    if abs(half - 0.5 * g.width) > 1e-9:
+        warnings.warn(f"half width {0.5 * g.width:g} m rounded to {half:g} m, a whole number of "
+                      f"geometry.dx = {g.dx:g} m, for the symmetry-plane run", stacklevel=3)
+    return half
 
 
 def shear_velocity(cfg: CaseConfig) -> float:
