@@ -58,6 +58,7 @@ module sph_options
     real(wp) :: wall_drag_cd = 0.0_wp       !< side-wall drag coefficient (0: none)
     real(wp) :: wall_drag_thickness = 0.0_wp !< side-wall drag layer thickness [m]
     real(wp) :: wall_drag_y(2) = 0.0_wp     !< y of the side walls (3D); hi <= lo: lower wall only
+    real(wp) :: shifting = 0.0_wp           !< particle shifting coefficient A, D = A h |u| dt (0: off)
   end type options_t
 
 contains
@@ -104,6 +105,9 @@ contains
     end if
     if (opt%wall_drag_cd > 0.0_wp .and. .not. (opt%wall_drag_thickness > 0.0_wp)) then
       call fail_real('wall_drag_thickness', opt%wall_drag_thickness, 'must be > 0 when wall_drag_cd > 0'); return
+    end if
+    if (.not. (opt%shifting >= 0.0_wp .and. opt%shifting <= 10.0_wp)) then
+      call fail_real('shifting', opt%shifting, 'must lie in [0, 10] (0: off; Skillen et al. 2013 use about 2)'); return
     end if
     if (opt%integrator /= integrator_predictor_corrector .and. opt%integrator /= integrator_symplectic) then
       call fail_int('integrator', opt%integrator, 'must be 1 (predictor-corrector) or 2 (symplectic)'); return

@@ -37,6 +37,7 @@ module sph_particles
     real(wp), allocatable :: pos_start(:,:)  !< state at the start of the step
     real(wp), allocatable :: vel_start(:,:)
     real(wp), allocatable :: rho_start(:)
+    real(wp), allocatable :: shift(:,:)      !< (2*dim+1, n) particle shifting: shift, velocity and density corrections
     real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*dim*n
     integer, allocatable :: iwork(:)         !< scratch for permutations, n
   end type particles_t
@@ -54,19 +55,20 @@ contains
     if (allocated(p%pos)) deallocate(p%pos, p%vel, p%rho, p%mass, p%press, p%sound, p%p_over_rho2, &
         p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%vel_grad, p%sps_tau, p%nu_t, p%visc_rate, &
         p%pos_start, p%vel_start, p%rho_start, &
-        p%rwork, p%iwork)
+        p%rwork, p%iwork, p%shift)
     allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
              p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%nu_t(n))
     p%vel_grad = 0; p%sps_tau = 0; p%nu_t = 0
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
              p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n))
-    allocate(p%kind(n), p%id(n), p%iwork(n))
+    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n))
     p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%vel_visc = 0; p%pos_start = 0; p%vel_start = 0
     p%rho = 0; p%mass = 0; p%press = 0; p%sound = 0; p%p_over_rho2 = 0; p%drho = 0
     p%visc_rate = 0; p%rho_start = 0; p%rwork = 0
     p%kind = kind_fluid
     p%id = [(i - 1, i = 1, n)]
     p%iwork = 0
+    p%shift = 0
   end subroutine particles_alloc
 
   !> Reorders every per-particle array in place: new(k) = old(order(k)).

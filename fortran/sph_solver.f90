@@ -13,6 +13,7 @@ module sph_solver
   use sph_timestep, only: timestep_limit
   use sph_turbulence, only: sps_update
   use sph_roughness, only: roughness_t, roughness_apply
+  use sph_shifting, only: shifting_apply
   implicit none
   private
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
@@ -195,6 +196,12 @@ contains
 
     ! end-of-step state inside the domain (outputs, checks)
     call wrap_domain(s)
+    if (s%opt%shifting > 0.0_wp) then
+      call grid_update(s%grid, s%particles)
+      call shifting_apply(s%particles, s%grid, s%kernel, s%opt%shifting, dt, s%opt%dx)
+      call eos_update(s%eos, s%particles)
+      call wrap_domain(s)
+    end if
     if (s%opt%shepard_interval > 0) then
       if (mod(s%step, s%opt%shepard_interval) == 0) then
         call grid_update(s%grid, s%particles)

@@ -55,6 +55,7 @@ class Simulation:
         o.nu0 = cfg.physics.nu0
         o.xsph_eps = cfg.physics.xsph_eps
         o.density_diffusion = cfg.physics.density_diffusion
+        o.shifting = cfg.physics.shifting
         o.gravity[:] = 0.0
         o.gravity[:dim] = cfg.gravity_vector
         o.periodic[:] = 0
