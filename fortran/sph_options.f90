@@ -58,7 +58,7 @@ module sph_options
     real(wp) :: wall_drag_cd = 0.0_wp       !< side-wall drag coefficient (0: none)
     real(wp) :: wall_drag_thickness = 0.0_wp !< side-wall drag layer thickness [m]
     real(wp) :: wall_drag_y(2) = 0.0_wp     !< y of the side walls (3D); hi <= lo: lower wall only
-    real(wp) :: shifting = 0.0_wp           !< particle shifting coefficient A, D = A h |u| dt (0: off)
+    real(wp) :: shifting = 0.0_wp           !< particle shifting coefficient A, D = A h U_max dt (0: off)
   end type options_t
 
 contains

@@ -1,5 +1,5 @@
 !> Particle shifting (Lind et al. 2012; Skillen et al. 2013): after each step every fluid particle
-!> moves by dr = -D grad C, D = A h |u| dt, down the gradient of the particle concentration
+!> moves by dr = -D grad C, D = A h U dt (U the largest fluid speed), down the gradient of the particle concentration
 !>   C_i = sum_j V_j W_ij   (with the anti-clumping factor 1 + 0.2 (W_ij / W(dx))^4),
 !> and its velocity and density are corrected to first order, phi += dr . grad phi.
 !> Why: once the initial lattice of a sheared flow breaks up, the disordered particles interact
@@ -26,15 +26,23 @@ contains
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: coefficient, dt, dx
     integer :: i, d
+    real(wp) :: speed
     d = p%dim
+    ! largest fluid speed (a max reduction is exact, so thread-independent)
+    speed = 0.0_wp
+    !$omp parallel do default(none) shared(p) private(i) reduction(max: speed)
+    do i = 1, p%n
+      if (p%kind(i) == kind_fluid) speed = max(speed, sqrt(sum(p%vel(:, i)**2)))
+    end do
+    !$omp end parallel do
     if (d == 2 .and. ker%kind == kernel_cubic) &
-      call shift_2d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, p%shift)
+      call shift_2d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
     if (d == 2 .and. ker%kind == kernel_wendland) &
-      call shift_2d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, p%shift)
+      call shift_2d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
     if (d == 3 .and. ker%kind == kernel_cubic) &
-      call shift_3d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, p%shift)
+      call shift_3d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
     if (d == 3 .and. ker%kind == kernel_wendland) &
-      call shift_3d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, p%shift)
+      call shift_3d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
     ! applied after all shifts are known, so every particle saw the same configuration
     !$omp parallel do default(none) shared(p, d) private(i)
     do i = 1, p%n
@@ -46,22 +54,22 @@ contains
     !$omp end parallel do
   end subroutine shifting_apply
 
-  subroutine shift_2d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, out)
+  subroutine shift_2d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
     include 'sph_shifting_body.inc'
   end subroutine shift_2d_cubic
 
-  subroutine shift_2d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, out)
+  subroutine shift_2d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
     include 'sph_shifting_body.inc'
   end subroutine shift_2d_wendland
 
-  subroutine shift_3d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, out)
+  subroutine shift_3d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
     include 'sph_shifting_body.inc'
   end subroutine shift_3d_cubic
 
-  subroutine shift_3d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, out)
+  subroutine shift_3d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
     include 'sph_shifting_body.inc'
   end subroutine shift_3d_wendland

@@ -2,7 +2,7 @@
 ! the compile-time constants ndim and kernel_kind. Gather form: particle i sums over its listed
 ! neighbours and writes only its own column of `out` (shift, velocity and density corrections).
 integer, intent(in) :: n
-real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), rho(n), mass(n), dt, coefficient, dx
+real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), rho(n), mass(n), dt, coefficient, dx, speed
 integer, intent(in) :: kind(n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
@@ -28,7 +28,7 @@ surface_div = real(ndim, wp) - 0.5_wp
 ! a safeguard well inside the Verlet skin (0.2 h): the shift is a small correction per step
 max_shift = 0.05_wp * ker%h
 !$omp parallel do default(none) schedule(static) shared(n, pos, vel, rho, mass, kind, g, ker, out, period, &
-!$omp   inv_period, sa, sc, dt, coefficient, w_dx, surface_div, max_shift) &
+!$omp   inv_period, sa, sc, dt, coefficient, w_dx, surface_div, max_shift, speed) &
 !$omp   private(i, j, k, a, b, image, k_lo, k_hi, xi, vi, dr, gradw, sgn, grad_c, grad_n, grad_u, grad_rho, shift, &
 !$omp           nrm, r2, r, q, w, f, kq_t, kq_t3, vj, div_r, clump, diff, len_n, len_s, seam_i)
 do i = 1, n
@@ -80,9 +80,11 @@ do i = 1, n
       grad_rho = grad_rho + vj * (rho(j) - rho(i)) * gradw
     end do
   end do
-  ! Lind et al. (2012), Skillen et al. (2013): dr = -D grad C with D = A h |u| dt, so the shift
-  ! scales with the distance a particle moves in the step (no shifting of fluid at rest)
-  diff = coefficient * ker%h * sqrt(sum(vel(:, i)**2)) * dt
+  ! dr = -D grad C with D = A h U dt (Skillen et al. 2013), U the largest fluid speed (Xu et al.
+  ! 2009) rather than the particle's own: the slow fluid in a drag layer is sheared and disordered
+  ! by the fast flow above, and a local |u| would leave it unshifted (measured: the lattice then
+  ! breaks up in the drag layer first)
+  diff = coefficient * ker%h * speed * dt
   shift = -diff * grad_c
   if (div_r < surface_div) then
     ! free surface: keep only the tangential part, so particles are not pushed out of the fluid;

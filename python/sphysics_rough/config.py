@@ -138,7 +138,7 @@ class PhysicsConfig(_Section):
     slope: float = _field(0.0, lo=0.0, hi=0.5, doc="bed slope S: gravity tilted by atan(S) along +x")
     xsph_eps: float = _field(0.5, lo=0.0, hi=1.0)
     density_diffusion: float = _field(0.0, lo=0.0, hi=1.0, doc="delta-SPH coefficient (0: off; 0.1 usual)")
-    shifting: float = _field(0.0, lo=0.0, hi=10.0, doc="particle shifting coefficient A, D = A h |u| dt "
+    shifting: float = _field(0.0, lo=0.0, hi=10.0, doc="particle shifting coefficient A, D = A h u_max dt "
                              "(0: off; about 2 as in Skillen et al. 2013)")
     sps_cs: float = _field(0.12, lo=0.0, hi=1.0, doc="Smagorinsky constant C_s")
     sps_ci: float = _field(0.0066, lo=0.0, hi=1.0, doc="isotropic SPS constant C_I")
