@@ -153,3 +153,39 @@ def test_bad_channel_values_raise_clear_errors(overrides, name):
     with pytest.raises(ValueError) as err:
         load_case("condition8").with_overrides(overrides)
     assert name in str(err.value) and "must" in str(err.value)
+
+
+# -- particle shifting ----------------------------------------------------------------------------
+def concentration_spread(state, h, kernel="wendland"):
+    """Relative spread of the kernel sum C_i = sum_j V_j W_ij over interior fluid particles."""
+    pos, fluid = state["pos"], state["kind"] == FLUID
+    vol = state["mass"] / state["rho"]
+    x = pos[fluid]
+    inner = (x[:, 1] > 3 * h) & (x[:, 1] < x[:, 1].max() - 3 * h)
+    c = []
+    for xi in x[inner]:
+        dxv = pos - xi
+        dxv[:, 0] -= 0.4 * np.round(dxv[:, 0] / 0.4)          # periodic reach
+        r = np.hypot(dxv[:, 0], dxv[:, 1])
+        near = r < 2 * h
+        w, _ = sr.kernel_eval(kernel, 2, h, r[near])
+        c.append(np.sum(vol[near] * w))
+    c = np.array(c)
+    return c.std() / c.mean()
+
+
+def test_particle_shifting_regularises_a_disordered_channel():
+    spreads = {}
+    for shifting in (0.0, 2.0):
+        cfg = load_case("condition8", quick=True).with_overrides({
+            "flow.initial": "rest", "physics.shifting": shifting, "time.end_time": 0.2, "time.output_every": 0.2})
+        rng = np.random.default_rng(3)
+        sim = sr.Simulation(cfg)
+        fluid = sim.view("kind") == FLUID
+        sim.view("pos")[:, fluid] += 0.15 * cfg.geometry.dx * rng.standard_normal((2, fluid.sum()))
+        sim.view("vel")[0, fluid] = 0.3    # shifting scales with the flow speed
+        mass0 = sim.state()["mass"]
+        sim.run(progress=False)
+        spreads[shifting] = concentration_spread(sim.state(), cfg.h)
+        assert np.array_equal(sim.state()["mass"], mass0)
+    assert spreads[2.0] < 0.7 * spreads[0.0], spreads

@@ -10,9 +10,10 @@ SCRIPT = r"""
 import sys, numpy as np, sphysics_rough as sr
 from sphysics_rough.case import load_case
 out = {}
-for name, until in (("dambreak", 0.04), ("poiseuille", 0.5), ("still_water", 0.05),
-                    ("dambreak3d", 0.03), ("poiseuille3d", 0.3)):
-    cfg = load_case(name, quick=True)
+for name, until, over in (("dambreak", 0.04, {}), ("poiseuille", 0.5, {}), ("still_water", 0.05, {}),
+                          ("dambreak3d", 0.03, {}), ("poiseuille3d", 0.3, {}),
+                          ("condition8", 0.1, {"physics.shifting": 2.0, "physics.density_diffusion": 0.1})):
+    cfg = load_case(name, quick=True, overrides=over)
     sim = sr.Simulation(cfg)
     sim.run(until=until, output_every=until, progress=False)
     for k, v in sim.state().items():
