@@ -97,12 +97,14 @@ class Simulation:
         o.sps_depth = cfg.geometry.fill_depth
         o.drag_cd = 0.0
         o.wall_drag_cd = 0.0
+        self._drag_table = None
         if cfg.geometry.type != "rough_channel":
             return
         if bed.type in ("drag", "spheres+drag") and bed.drag_cd > 0:
             from .roughness import drag_profile
             z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
             self._core.set_drag_profile(z, af)
+            self._drag_table = (z, af)   # the same table, for the momentum budget
             o.drag_cd = bed.drag_cd
         if cfg.dim == 3 and bed.wall_drag_cd > 0:
             o.wall_drag_cd = bed.wall_drag_cd
@@ -177,16 +179,14 @@ class Simulation:
         """Streamwise forces on the fluid per unit bed area and density [m2/s2], from the rates
         of the last force evaluation: gravity, bed drag, and the rest, which (pair forces
         between fluid particles cancelling) is the force of the boundary particles."""
-        from .roughness import drag_profile
-
         cfg, core = self.config, self._core
         m = core.view("mass")[fluid]
         vel = core.view("vel")[:, fluid]
         gravity = m.sum() * cfg.gravity_vector[0]
         total = float((m * core.view("acc")[0, fluid]).sum())
         drag = 0.0
-        if cfg.bed.type in ("drag", "spheres+drag") and cfg.bed.drag_cd > 0:
-            z_tab, af_tab = drag_profile(cfg.bed.sphere_diameter, cfg.bed.layers, scale=cfg.bed.drag_fraction)
+        if self._drag_table is not None:
+            z_tab, af_tab = self._drag_table
             af = np.interp(core.view("pos")[-1, fluid], z_tab, af_tab, left=0.0, right=0.0)
             speed = np.sqrt((vel * vel).sum(axis=0))
             drag = float(-(0.5 * cfg.bed.drag_cd * af * speed * vel[0] * m).sum())
