@@ -7,7 +7,7 @@
 !> Boundary densities follow the same rule on boundary-update steps, clipped at `rho_floor`.
 module sph_integrators
   use sph_kinds, only: wp
-  use sph_particles, only: particles_t, kind_fluid, kind_boundary
+  use sph_particles, only: particles_t, kind_fluid
   implicit none
   private
   public :: integrator_save_start, integrator_linear_update, integrator_symplectic_final

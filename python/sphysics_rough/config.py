@@ -359,8 +359,7 @@ class CaseConfig:
             return cls.from_dict(tomllib.load(fh))
 
     def to_dict(self) -> dict[str, Any]:
-        d = dataclasses.asdict(self)
-        return d
+        return dataclasses.asdict(self)
 
     def with_overrides(self, overrides: dict[str, Any]) -> "CaseConfig":
         """A copy with dotted overrides applied, e.g. {"geometry.dx": 0.06}; re-validated."""

@@ -21,7 +21,6 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import h5py
-import numpy as np
 import pandas as pd
 
 AXIS_NAMES = {2: ("x", "z"), 3: ("x", "y", "z")}
@@ -130,6 +129,3 @@ def snapshot_frames(run_dir: str | Path):
     for row in list_snapshots(run_dir).itertuples():
         yield row.time, read_snapshot(row.path)
 
-
-def as_array(df: pd.DataFrame, cols) -> np.ndarray:
-    return np.column_stack([df[c].to_numpy() for c in cols])
