@@ -34,6 +34,9 @@ module sph_forces
     real(wp) :: seam_inv_cell = 0.0_wp    !< 1 / (2h)
     integer :: seam_ncol = 0              !< upstream's number of columns (the last absorbs the rest)
     integer :: pressure_form = 0 !< 0: symmetric (conservative); 1: pair difference with gradient correction
+    !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
+    !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
+    real(wp) :: nu_t_weight = 0.0_wp
   end type pair_params_t
 
 contains
@@ -108,146 +111,146 @@ contains
     ndim = p%dim
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
       call rates_2d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
       call rates_2d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
       call rates_2d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
       call rates_2d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
       call rates_3d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
       call rates_3d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
       call rates_3d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
       call rates_3d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
   end subroutine forces_compute
 
   subroutine rates_2d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_artificial
 
   subroutine rates_2d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_laminar
 
   subroutine rates_2d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_sps
 
   subroutine rates_2d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_sps_modified
 
   subroutine rates_2d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_artificial
 
   subroutine rates_2d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_laminar
 
   subroutine rates_2d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_sps
 
   subroutine rates_2d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_sps_modified
 
   subroutine rates_3d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_artificial
 
   subroutine rates_3d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_laminar
 
   subroutine rates_3d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_sps
 
   subroutine rates_3d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_sps_modified
 
   subroutine rates_3d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_artificial
 
   subroutine rates_3d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_laminar
 
   subroutine rates_3d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_sps
 
   subroutine rates_3d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_sps_modified

@@ -72,6 +72,8 @@ module sph_options
     integer :: pressure_split = 0           !< 1: pair loop sees P - rho0 |g| (level - z) (sph_pressure_split)
     real(wp) :: pressure_split_level = 0.0_wp !< z of the hydrostatic reference's zero pressure [m]
     integer :: pressure_gradient = 0        !< 0: symmetric; 1: pair difference, gradient-corrected (fluid)
+    real(wp) :: density_relax_time = 0.0_wp !< time scale of the density relaxation to the spacing [s] (0: off)
+    integer :: sps_form = 0                 !< SPS: 0 stress form (upstream); 1 eddy viscosity in the pair term
   end type options_t
 
 contains
@@ -121,6 +123,12 @@ contains
     end if
     if (.not. (opt%shifting >= 0.0_wp .and. opt%shifting <= 10.0_wp)) then
       call fail_real('shifting', opt%shifting, 'must lie in [0, 10] (0: off; Skillen et al. 2013 use about 2)'); return
+    end if
+    if (.not. (opt%density_relax_time >= 0.0_wp .and. opt%density_relax_time <= 1.0e3_wp)) then
+      call fail_real('density_relax_time', opt%density_relax_time, 'must lie in [0, 1000] s (0: off)'); return
+    end if
+    if (opt%sps_form /= 0 .and. opt%sps_form /= 1) then
+      call fail_int('sps_form', opt%sps_form, 'must be 0 (stress) or 1 (eddy viscosity)'); return
     end if
     if (opt%pressure_gradient /= 0 .and. opt%pressure_gradient /= 1) then
       call fail_int('pressure_gradient', opt%pressure_gradient, 'must be 0 (symmetric) or 1 (corrected difference)'); return

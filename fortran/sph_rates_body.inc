@@ -8,7 +8,7 @@ integer, intent(in) :: kind(n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
-real(wp), intent(in) :: sps_tau(ndim * ndim, n)
+real(wp), intent(in) :: sps_tau(ndim * ndim, n), nu_t(n)
 real(wp), intent(out) :: acc(ndim, n), drho(n), xsph(ndim, n), visc_rate(n)
 real(wp), intent(inout) :: vel_grad(ndim * ndim, n)
 
@@ -39,7 +39,7 @@ sc = g%sym_coord
 diff_form = prm%pressure_form == 1
 !$omp parallel do default(none) schedule(static) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
-!$omp          sps_tau, vel_grad, period, inv_period, sa, sc, diff_form) &
+!$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form) &
 !$omp   private(pg_img, kgc_img, pg_i, kgc_i, vol_j, pdiff, ps_img, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad, t_f, ddt, drho_h, keep, img) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
@@ -135,8 +135,11 @@ do i = 1, n
           lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
         case default
-          ! laminar + SPS: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W (sph_turbulence)
-          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          ! laminar + SPS: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W (sph_turbulence);
+          ! in the eddy-viscosity form the eddy viscosity joins nu0 in the Lo & Shao pair term (which
+          ! acts on v_ij itself, so it also damps row-by-row slip that the gradient cannot see) and
+          ! tau holds only the isotropic part; in the stress form nu_t_weight = 0
+          lam = 2.0_wp * (prm%nu0 + prm%nu_t_weight * (nu_t(i) + nu_t(j))) * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           do a = 1, ndim
             stress(a) = 0.0_wp
             do b = 1, ndim

@@ -15,6 +15,7 @@ module sph_solver
   use sph_turbulence, only: sps_update
   use sph_roughness, only: roughness_t, roughness_apply
   use sph_shifting, only: shifting_apply
+  use sph_density_relaxation, only: density_relax, lattice_kernel_sum
   use sph_mls_filter, only: mls_filter
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
@@ -113,6 +114,7 @@ contains
       s%pair%nu0 = opt%nu0
       s%pair%delta = opt%density_diffusion
       s%pair%pressure_form = opt%pressure_gradient
+      if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
       call wrap_domain(s)
@@ -252,6 +254,12 @@ contains
       call shifting_apply(s%particles, s%grid, s%kernel, s%opt%shifting, dt, s%opt%dx)
       call eos_update(s%eos, s%particles)
       call wrap_domain(s)
+    end if
+    if (s%opt%density_relax_time > 0.0_wp) then
+      call grid_update(s%grid, s%particles)
+      call density_relax(s%particles, s%grid, s%kernel, dt, s%opt%density_relax_time, &
+                         lattice_kernel_sum(s%kernel, s%particles%dim, s%opt%dx))
+      call eos_update(s%eos, s%particles)
     end if
     ! density filters (the case allows one of them)
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then

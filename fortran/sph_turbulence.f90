@@ -83,6 +83,15 @@ contains
         if (lm > l_smag) p%nu_t(i) = lm * lm * p%rwork(p%n + i)
       end if
       ci_term = (2.0_wp / 3.0_wp) * opt%sps_ci * dl * dl * smag * smag
+      if (opt%sps_form == 1) then
+        ! eddy-viscosity form: the pair term applies nu_t (sph_rates_body); the stress keeps the
+        ! isotropic part only
+        p%sps_tau(1:d * d, i) = 0.0_wp
+        do b = 1, d
+          p%sps_tau(b + d * (b - 1), i) = -ci_term / p%rho(i)
+        end do
+        cycle
+      end if
       do b = 1, d
         do a = 1, d
           p%sps_tau(a + d * (b - 1), i) = 2.0_wp * p%nu_t(i) * s(a, b)

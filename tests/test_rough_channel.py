@@ -63,14 +63,15 @@ def test_frontal_area_profile_shape_and_porosity():
 
 
 # -- SPS closures -------------------------------------------------------------------------------
-def shear_case(dim, viscosity):
+def shear_case(dim, viscosity, **physics):
     geometry = {"type": "periodic_channel", "dx": 0.005, "length": 0.06, "fill_depth": 0.1, "top_wall": True}
     gravity = [0.0] * dim
     if dim == 3:
         geometry.update(width=0.06, periodic_y=True)
     return sr.CaseConfig.from_dict({
         "dim": dim, "geometry": geometry,
-        "physics": {"viscosity": viscosity, "nu0": 1e-6, "gravity": gravity, "c0": 5.0, "sps_blend": 1.0},
+        "physics": {"viscosity": viscosity, "nu0": 1e-6, "gravity": gravity, "c0": 5.0, "sps_blend": 1.0,
+                    **physics},
         "time": {"dt": 1e-7, "end_time": 1e-6, "output_every": 1e-6}})
 
 
@@ -100,6 +101,46 @@ def test_sps_eddy_viscosity_for_imposed_linear_shear(dim, viscosity):
         assert np.all(lm > l_smag)                      # the mixing length dominates here
         length = lm
     assert np.allclose(sim.view("nu_t")[interior], length**2 * s_mag, rtol=1e-12)
+
+
+def _zigzag_acceleration(form, zigzag, dim=2):
+    """x-acceleration of the interior particles under a linear shear plus a row-by-row
+    alternation of amplitude zigzag (the sign of each particle's row in `sign`)."""
+    cfg = shear_case(dim, "sps_modified", sps_form=form)
+    sim = sr.Simulation(cfg)
+    depth, dx = cfg.geometry.fill_depth, cfg.geometry.dx
+    fluid = sim.view("kind") == 0
+    z = sim.view("pos")[-1]
+    sign = np.where(np.round(z / dx - 0.5).astype(int) % 2 == 0, 1.0, -1.0)
+    sim.view("vel")[0, fluid] = 2.0 * (z[fluid] - 0.5 * depth) + zigzag * sign[fluid]
+    sim.evaluate_rates()        # velocity gradient and eddy viscosity (used one stage later)
+    sim.evaluate_rates()
+    # the evaluation sorts the particles by cell: positions and kinds again, in the new order
+    fluid = sim.view("kind") == 0
+    z = sim.view("pos")[-1]
+    sign = np.where(np.round(z / dx - 0.5).astype(int) % 2 == 0, 1.0, -1.0)
+    interior = fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    return sim.view("acc")[0, interior], sign[interior], sim.view("nu_t")[interior]
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_eddy_viscosity_form_damps_row_slip_that_the_stress_form_cannot_see(dim):
+    # a linear shear alone: both forms give the same d(nu_t du/dz)/dz (nu_t varies with the
+    # mixing length)
+    acc_s, _, nu_t = _zigzag_acceleration("stress", 0.0, dim)
+    acc_e, _, _ = _zigzag_acceleration("eddy_viscosity", 0.0, dim)
+    assert np.all(nu_t > 1e-5)
+    assert np.max(np.abs(acc_e - acc_s)) < 0.05 * np.max(np.abs(acc_s))
+    # rows sliding over each other: the SPH gradient of an alternating field cancels on a
+    # lattice, so the stress form only feels nu0, while the pair form brakes every row
+    zig_s, sign, nu_t = _zigzag_acceleration("stress", 0.01, dim)
+    zig_e, _, _ = _zigzag_acceleration("eddy_viscosity", 0.01, dim)
+    assert np.all(zig_e * sign < 0.0)
+    brake_s, brake_e = np.abs(zig_s - acc_s), np.abs(zig_e - acc_e)   # the row-slip part
+    assert np.mean(brake_e) > 50.0 * np.mean(brake_s)
+    # the braking rate is that of a viscosity nu0 + nu_t: |a| ~ nu 0.02 / dx^2 within a factor
+    rate = np.mean(brake_e) / (np.mean(1e-6 + nu_t) * 0.02 / 0.005**2)
+    assert 0.3 < rate < 3.0
 
 
 # -- the rough channel -----------------------------------------------------------------------------
@@ -191,3 +232,4 @@ def test_particle_shifting_regularises_a_disordered_channel():
         spreads[shifting] = concentration_spread(sim.state(), cfg.h)
         assert np.array_equal(sim.state()["mass"], mass0)
     assert spreads[2.0] < 0.7 * spreads[0.0], spreads
+

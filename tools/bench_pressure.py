@@ -2,8 +2,9 @@
 
 Condition 8 in 2D (drag bed, modified SPS) for a fixed number of steps at a fixed dt, once per
 variant, one thread: upstream's symmetric pressure term without shifting (the old default), the
-gradient-corrected difference alone, then with particle shifting A = 4 and with delta-SPH 0.1
-(the current default). Reports particle-steps per second and the ratio to the first row.
+gradient-corrected difference alone, then with particle shifting A = 4, delta-SPH 0.1, the SPS in
+eddy-viscosity form and the density relaxation (the current default). Reports particle-steps per
+second and the ratio to the first row.
 
 usage: python tools/bench_pressure.py [--dx 0.005] [--steps 2000] [--threads 1]
 """
@@ -18,15 +19,23 @@ import pandas as pd
 from sphysics_rough.case import load_case
 from sphysics_rough.simulation import Simulation
 
+_OLD = {"physics.sps_form": "stress", "physics.density_relaxation": 0.0}
 VARIANTS = {
-    "symmetric, no shifting": {"physics.pressure_gradient": "symmetric", "physics.shifting": 0.0,
+    "symmetric, no shifting": {**_OLD, "physics.pressure_gradient": "symmetric", "physics.shifting": 0.0,
                                "physics.density_diffusion": 0.0},
-    "corrected difference": {"physics.pressure_gradient": "corrected_difference", "physics.shifting": 0.0,
+    "corrected difference": {**_OLD, "physics.pressure_gradient": "corrected_difference", "physics.shifting": 0.0,
                              "physics.density_diffusion": 0.0},
-    "+ shifting A = 4": {"physics.pressure_gradient": "corrected_difference", "physics.shifting": 4.0,
+    "+ shifting A = 4": {**_OLD, "physics.pressure_gradient": "corrected_difference", "physics.shifting": 4.0,
                          "physics.density_diffusion": 0.0},
-    "+ delta-SPH 0.1 (default)": {"physics.pressure_gradient": "corrected_difference", "physics.shifting": 4.0,
-                                  "physics.density_diffusion": 0.1},
+    "+ delta-SPH 0.1": {**_OLD, "physics.pressure_gradient": "corrected_difference", "physics.shifting": 4.0,
+                        "physics.density_diffusion": 0.1},
+    "+ SPS eddy-viscosity form": {**_OLD, "physics.pressure_gradient": "corrected_difference",
+                                  "physics.shifting": 4.0, "physics.density_diffusion": 0.1,
+                                  "physics.sps_form": "eddy_viscosity"},
+    "+ density relaxation 0.5 s (default)": {"physics.pressure_gradient": "corrected_difference",
+                                             "physics.shifting": 4.0, "physics.density_diffusion": 0.1,
+                                             "physics.sps_form": "eddy_viscosity",
+                                             "physics.density_relaxation": 0.5},
 }
 
 

@@ -147,11 +147,17 @@ class PhysicsConfig(_Section):
     density_diffusion: float = _field(0.0, lo=0.0, hi=1.0, doc="delta-SPH coefficient (0: off; 0.1 usual)")
     shifting: float = _field(0.0, lo=0.0, hi=10.0, doc="particle shifting coefficient A, D = A h u_max dt "
                              "(0: off; about 2 as in Skillen et al. 2013)")
+    density_relaxation: float = _field(0.0, lo=0.0, hi=1e3, doc="time scale [s] of the relaxation of the "
+                                       "density towards the particle spacing where the kernel support is full "
+                                       "(0: off; sph_density_relaxation, docs/pressure.md)")
     pressure_gradient: str = _field("symmetric", choices=("symmetric", "corrected_difference"),
                                     doc="pressure term: symmetric (conservative, upstream) or the pair "
                                     "difference with kernel-gradient correction (exact for a hydrostatic field)")
     pressure_split: bool = _field(False, doc="pair loop sees the pressure minus the hydrostatic one "
                                   "below the still surface (removes the disorder shear; sph_pressure_split)")
+    sps_form: str = _field("stress", choices=("stress", "eddy_viscosity"),
+                           doc="SPS momentum term: stress (divergence of the SPS stress, upstream) or "
+                           "eddy_viscosity (nu0 + nu_t in the Lo & Shao pair term; docs/turbulence.md)")
     sps_cs: float = _field(0.12, lo=0.0, hi=1.0, doc="Smagorinsky constant C_s")
     sps_ci: float = _field(0.0066, lo=0.0, hi=1.0, doc="isotropic SPS constant C_I")
     sps_blend: float = _field(1.0, lo=0.0, hi=10.0, doc="modified SPS: factor f on the mixing length")

@@ -66,6 +66,8 @@ class Simulation:
         o.pressure_split = int(cfg.physics.pressure_split)
         o.pressure_gradient = {"symmetric": 0, "corrected_difference": 1}[cfg.physics.pressure_gradient]
         o.pressure_split_level = cfg.surface
+        o.density_relax_time = cfg.physics.density_relaxation
+        o.sps_form = {"stress": 0, "eddy_viscosity": 1}[cfg.physics.sps_form]
         o.gravity[:] = 0.0
         o.gravity[:dim] = cfg.gravity_vector
         o.periodic[:] = 0
@@ -148,6 +150,12 @@ class Simulation:
     def view(self, name: str) -> np.ndarray:
         """Zero-copy view of a core array, in the core's (cell-sorted) order."""
         return self._core.view(name)
+
+    def evaluate_rates(self) -> None:
+        """One force evaluation of the current state without a step: acc, drho, xsph and the
+        velocity gradient are refreshed in the core arrays (view them); the SPS stress and eddy
+        viscosity computed from that gradient are used by the next evaluation."""
+        self._core.evaluate_rates()
 
     def state(self) -> dict[str, np.ndarray]:
         """A copy of the particle state in original particle order; vectors are (n, dim)."""

@@ -1,0 +1,116 @@
+!> Density relaxation towards the particle spacing, for runs with particle shifting.
+!> Shifting moves particles without the continuity equation seeing it, and the shift's first-order
+!> density update (rho += dr . grad rho) re-interpolates the field without tying it to the spacing;
+!> with the corrected pressure difference, exact for any particle volumes, nothing then pulls a
+!> spread-out set of particles together again, and a channel's water column inflates by a third
+!> while its density rises (docs/pressure.md). Here every fluid particle with a full kernel support
+!> relaxes, at the rate 1/tau, towards the density its neighbours' spacing implies:
+!>   d rho_i / dt += w_i (rho_sum,i / S0 - rho_i) / tau,   rho_sum,i = sum_j m_j W_ij (self, walls included),
+!> S0 = dx^dim sum W over a simple cubic lattice of spacing dx (the discrete kernel sum, so a
+!> particle of the initial lattice is at rest), and w_i = 1 for a full support, 0 near a free
+!> surface, judged by the kernel-weighted centroid of the neighbours, |sum_j W_ij r_ji| / sum_j W_ij:
+!> unlike sum_j V_j W_ij it does not depend on the particle volumes being right. Measured on the
+!> channel: below 0.013 h in the interior (90th percentile, disordered), 0.2 h on the surface row.
+!> Gather form (bitwise thread-independent).
+module sph_density_relaxation
+  use sph_kinds, only: wp
+  use sph_particles, only: particles_t, kind_fluid
+  use sph_kernels, only: kernel_t, kernel_eval
+  use sph_neighbours, only: grid_t, grid_near_seam
+  implicit none
+  private
+  public :: density_relax, lattice_kernel_sum
+
+  !> centroid offsets (in h) below which the support counts as full, and above which as truncated
+  real(wp), parameter :: offset_full = 0.02_wp, offset_cut = 0.05_wp
+
+contains
+
+  !> dx^dim sum_k W(|k| dx) over a simple cubic lattice: 1 for an exact quadrature.
+  real(wp) function lattice_kernel_sum(ker, dim, dx) result(s0)
+    type(kernel_t), intent(in) :: ker
+    integer, intent(in) :: dim
+    real(wp), intent(in) :: dx
+    integer :: a, b, c, nk, c_hi
+    real(wp) :: r, w, f
+    nk = ceiling(2.0_wp * ker%h / dx) + 1
+    c_hi = merge(nk, 0, dim == 3)
+    s0 = 0.0_wp
+    do c = -c_hi, c_hi
+      do b = -nk, nk
+        do a = -nk, nk
+          r = dx * sqrt(real(a * a + b * b + c * c, wp))
+          if (r * r >= ker%support2) cycle
+          call kernel_eval(ker, r, w, f)
+          s0 = s0 + w
+        end do
+      end do
+    end do
+    s0 = s0 * dx**dim
+  end function lattice_kernel_sum
+
+  !> One relaxation step of length dt with time scale tau (> 0); s0 from lattice_kernel_sum.
+  subroutine density_relax(p, g, ker, dt, tau, s0)
+    type(particles_t), intent(inout) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    real(wp), intent(in) :: dt, tau, s0
+    integer :: i, j, k, image, k_lo, k_hi, d, sa
+    real(wp) :: xi(3), dr(3), sgn(3), cen(3), period(3), inv_period(3), r2, w, f, w0, sc
+    real(wp) :: rho_sum, w_sum, offset, weight, rate
+    logical :: seam_i
+    d = p%dim
+    period(1:d) = g%period(1:d)
+    inv_period(1:d) = g%inv_period(1:d)
+    sa = max(1, g%sym_axis)
+    sc = g%sym_coord
+    rate = min(dt / tau, 1.0_wp)
+    call kernel_eval(ker, 0.0_wp, w0, f)
+    ! new densities into rwork first: every particle sees the same configuration
+    !$omp parallel do default(none) schedule(static) &
+    !$omp   shared(p, g, ker, d, period, inv_period, sa, sc, rate, s0, w0) &
+    !$omp   private(i, j, k, image, k_lo, k_hi, xi, dr, sgn, cen, r2, w, f, rho_sum, w_sum, offset, weight, seam_i)
+    do i = 1, p%n
+      p%rwork(i) = p%rho(i)
+      if (p%kind(i) /= kind_fluid) cycle
+      seam_i = grid_near_seam(g, p%pos(:, i))
+      rho_sum = p%mass(i) * w0
+      w_sum = w0
+      cen = 0.0_wp
+      do image = 1, merge(2, 1, g%nnb_m(i) > 0)
+        xi(1:d) = p%pos(:, i)
+        sgn = 1.0_wp
+        k_lo = 1
+        k_hi = g%nnb(i)
+        if (image == 2) then
+          xi(sa) = 2.0_wp * sc - xi(sa)
+          sgn(sa) = -1.0_wp
+          k_lo = g%nnb(i) + 1
+          k_hi = g%nnb(i) + g%nnb_m(i)
+        end if
+        do k = k_lo, k_hi
+          j = g%nbr(k, i)
+          dr(1:d) = p%pos(:, j) - xi(1:d)
+          if (seam_i) dr(1:d) = dr(1:d) - period(1:d) * anint(dr(1:d) * inv_period(1:d))
+          r2 = sum(dr(1:d)**2)
+          if (r2 >= ker%support2) cycle
+          call kernel_eval(ker, sqrt(r2), w, f)
+          rho_sum = rho_sum + p%mass(j) * w
+          w_sum = w_sum + w
+          ! a mirror image's vector is reflected back into i's frame
+          cen(1:d) = cen(1:d) + w * sgn(1:d) * dr(1:d)
+        end do
+      end do
+      offset = sqrt(sum(cen(1:d)**2)) / (w_sum * ker%h)
+      weight = min(max((offset_cut - offset) / (offset_cut - offset_full), 0.0_wp), 1.0_wp)
+      p%rwork(i) = p%rho(i) + weight * rate * (rho_sum / s0 - p%rho(i))
+    end do
+    !$omp end parallel do
+    !$omp parallel do default(none) shared(p) private(i)
+    do i = 1, p%n
+      p%rho(i) = p%rwork(i)
+    end do
+    !$omp end parallel do
+  end subroutine density_relax
+
+end module sph_density_relaxation

@@ -1,0 +1,64 @@
+"""Density relaxation towards the particle spacing (sph_density_relaxation): a particle with a
+full kernel support takes the density its neighbours' spacing implies, a free-surface particle
+keeps its own."""
+import numpy as np
+import pytest
+
+import sphysics_rough as sr
+
+DT = 1.0e-5
+
+
+def one_relaxed_step(cases_dir, stretch: float, tau: float = DT):
+    """The still-water tank at rest, its fluid stretched vertically by `stretch` (about the
+    floor), one fixed step with relaxation time tau (tau = dt: the full relaxation)."""
+    cfg = sr.CaseConfig.from_toml(cases_dir / "still_water.toml").with_overrides({
+        "geometry.dx": 0.04, "physics.density_relaxation": tau, "time.variable_dt": False,
+        "time.dt": DT, "time.shepard_every": 0, "time.end_time": DT, "time.output_every": DT})
+    sim = sr.Simulation(cfg)
+    fluid = sim.view("kind") == 0
+    floor = sim.view("pos")[1, fluid].min()
+    sim.view("pos")[1, fluid] = floor + stretch * (sim.view("pos")[1, fluid] - floor)
+    before = sim.state()
+    sim.run(progress=False)
+    after = sim.state()
+    return cfg, before, after
+
+
+@pytest.mark.parametrize("stretch", [1.0, 1.1])
+def test_full_support_takes_the_density_of_its_spacing(cases_dir, stretch):
+    cfg, before, after = one_relaxed_step(cases_dir, stretch)
+    fluid = before["kind"] == 0
+    z, x = before["pos"][:, 1], before["pos"][:, 0]
+    top = z[fluid].max()
+    h = cfg.h
+    # well inside: 2h from the surface, the walls' own density and the tank's corners
+    inner = fluid & (z < top - 2.5 * h) & (z > z[fluid].min() + 2.5 * h) \
+        & (x > x[fluid].min() + 2.5 * h) & (x < x[fluid].max() - 2.5 * h)
+    assert inner.sum() > 50
+    ratio = after["rho"][inner] / before["rho"][inner]
+    # the initial lattice carries its hydrostatic density in its masses: nothing to relax;
+    # stretched by 10 %, the spacing implies 1/1.1 of the density (to the kernel sum's quadrature
+    # error on a dx x 1.1 dx lattice, measured 0.44 %)
+    tol = 1e-3 if stretch == 1.0 else 6e-3
+    assert np.allclose(ratio, 1.0 / stretch, rtol=tol), (ratio.min(), ratio.max())
+    # the surface row (truncated support) keeps its density
+    surface = fluid & (z > top - 0.25 * cfg.geometry.dx * stretch)
+    assert surface.sum() > 10
+    assert np.allclose(after["rho"][surface], before["rho"][surface], rtol=1e-4)
+
+
+def test_relaxation_time_sets_the_rate(cases_dir):
+    _, before, full = one_relaxed_step(cases_dir, 1.1, tau=DT)
+    _, _, tenth = one_relaxed_step(cases_dir, 1.1, tau=10 * DT)
+    fluid = before["kind"] == 0
+    change_full = full["rho"][fluid] - before["rho"][fluid]
+    change_tenth = tenth["rho"][fluid] - before["rho"][fluid]
+    big = np.abs(change_full) > 1.0
+    assert big.sum() > 50
+    assert np.allclose(change_tenth[big], 0.1 * change_full[big], rtol=0.02)
+
+
+def test_bad_relaxation_time_is_refused():
+    with pytest.raises(ValueError, match="density_relaxation"):
+        sr.CaseConfig.from_dict({"physics": {"density_relaxation": -1.0}})
