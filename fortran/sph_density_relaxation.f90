@@ -65,7 +65,7 @@ contains
     sa = max(1, g%sym_axis)
     sc = g%sym_coord
     rate = min(dt / tau, 1.0_wp)
-    call kernel_eval(ker, 0.0_wp, w0, f)
+    w0 = ker%w0
     ! new densities into rwork first: every particle sees the same configuration
     !$omp parallel do default(none) schedule(static) &
     !$omp   shared(p, g, ker, d, period, inv_period, sa, sc, rate, s0, w0) &

@@ -24,6 +24,9 @@ module sph_solver
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
   public :: solver_evaluate_rates
 
+  !> steps between two density relaxations (sph_density_relaxation)
+  integer, parameter :: relax_interval = 10
+
   !> Everything a run needs; options and particles are filled from Python before solver_setup.
   type solver_t
     type(options_t) :: opt
@@ -255,9 +258,11 @@ contains
       call eos_update(s%eos, s%particles)
       call wrap_domain(s)
     end if
-    if (s%opt%density_relax_time > 0.0_wp) then
+    ! the relaxation is slow (tau of 0.1-1 s against steps of 1e-4 s): every relax_interval steps
+    ! with the rate of that many steps costs a tenth and acts the same
+    if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
       call grid_update(s%grid, s%particles)
-      call density_relax(s%particles, s%grid, s%kernel, dt, s%opt%density_relax_time, &
+      call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
                          lattice_kernel_sum(s%kernel, s%particles%dim, s%opt%dx))
       call eos_update(s%eos, s%particles)
     end if

@@ -7,14 +7,15 @@ import pytest
 import sphysics_rough as sr
 
 DT = 1.0e-5
+STEPS = 10      # the solver relaxes every 10 steps, with the rate of 10 steps
 
 
-def one_relaxed_step(cases_dir, stretch: float, tau: float = DT):
+def one_relaxed_step(cases_dir, stretch: float, tau: float = STEPS * DT):
     """The still-water tank at rest, its fluid stretched vertically by `stretch` (about the
-    floor), one fixed step with relaxation time tau (tau = dt: the full relaxation)."""
+    floor), ten fixed steps, one relaxation with time scale tau (tau = 10 dt: the full one)."""
     cfg = sr.CaseConfig.from_toml(cases_dir / "still_water.toml").with_overrides({
         "geometry.dx": 0.04, "physics.density_relaxation": tau, "time.variable_dt": False,
-        "time.dt": DT, "time.shepard_every": 0, "time.end_time": DT, "time.output_every": DT})
+        "time.dt": DT, "time.shepard_every": 0, "time.end_time": STEPS * DT, "time.output_every": STEPS * DT})
     sim = sr.Simulation(cfg)
     fluid = sim.view("kind") == 0
     floor = sim.view("pos")[1, fluid].min()
@@ -49,8 +50,8 @@ def test_full_support_takes_the_density_of_its_spacing(cases_dir, stretch):
 
 
 def test_relaxation_time_sets_the_rate(cases_dir):
-    _, before, full = one_relaxed_step(cases_dir, 1.1, tau=DT)
-    _, _, tenth = one_relaxed_step(cases_dir, 1.1, tau=10 * DT)
+    _, before, full = one_relaxed_step(cases_dir, 1.1, tau=STEPS * DT)
+    _, _, tenth = one_relaxed_step(cases_dir, 1.1, tau=10 * STEPS * DT)
     fluid = before["kind"] == 0
     change_full = full["rho"][fluid] - before["rho"][fluid]
     change_tenth = tenth["rho"][fluid] - before["rho"][fluid]
@@ -62,3 +63,39 @@ def test_relaxation_time_sets_the_rate(cases_dir):
 def test_bad_relaxation_time_is_refused():
     with pytest.raises(ValueError, match="density_relaxation"):
         sr.CaseConfig.from_dict({"physics": {"density_relaxation": -1.0}})
+
+
+def _wendland_2d(q, h):
+    return np.where(q < 2.0, 7.0 / (4.0 * np.pi * h * h) * (1.0 - q / 2.0) ** 4 * (2.0 * q + 1.0), 0.0)
+
+
+@pytest.mark.parametrize("relaxation", [0.0, 0.5])
+def test_shifted_channel_keeps_density_and_spacing_together(relaxation):
+    # condition 8 (coarse) from a disordered start: particle shifting spreads the particles
+    # without the density following; the relaxation keeps the carried density within about 1 %
+    # of the density the spacing implies (sum m W, computed here independently)
+    from sphysics_rough.case import load_case
+    cfg = load_case("condition8", quick=True).with_overrides({
+        "physics.density_relaxation": relaxation, "time.end_time": 4.0, "time.output_every": 4.0,
+        "probes.velocity": [], "probes.wave": []})
+    sim = sr.Simulation(cfg, threads=1)
+    fluid = sim.view("kind") == 0
+    rng = np.random.default_rng(1)
+    sim.view("pos")[:, fluid] += 0.2 * cfg.geometry.dx * rng.uniform(-1, 1, (2, fluid.sum()))
+    sim.run(progress=False)
+    st = sim.state()
+    pos, mass, h, dx = st["pos"], st["mass"], cfg.h, cfg.geometry.dx
+    k = np.arange(-4, 5)
+    s0 = _wendland_2d(np.hypot(*np.meshgrid(k, k)) * dx / h, h).sum() * dx * dx
+    d = pos[None] - pos[:, None]
+    d[..., 0] -= cfg.geometry.length * np.round(d[..., 0] / cfg.geometry.length)   # periodic in x
+    rho_spacing = (_wendland_2d(np.hypot(d[..., 0], d[..., 1]) / h, h) * mass[None]).sum(1) / s0
+    fl = st["kind"] == 0
+    z = pos[:, 1]
+    inner = fl & (z < np.percentile(z[fl], 99) - 3 * h) & (z > 3 * h)
+    assert inner.sum() > 200
+    mismatch = np.mean(st["rho"][inner] / rho_spacing[inner]) - 1.0
+    if relaxation > 0:
+        assert abs(mismatch) < 0.015, mismatch       # measured 0.7 %
+    else:
+        assert mismatch > 0.025, mismatch            # measured 3.7 %: the drift the relaxation removes

@@ -17,6 +17,9 @@ Choices, the same for every condition (edit here, re-run, commit the case files)
   exact for a hydrostatic field and keeps the sheared profile. Shifting keeps the particles regular,
   which the difference form, having no background-pressure repulsion, needs to stay stable.
   Density diffusion (delta-SPH 0.1) on top: it slows the decay that remains in long 2D runs.
+  Density relaxation towards the particle spacing (time scale 0.5 s) where the kernel support is
+  full: the shift does not tie density to spacing, and without it the column inflates.
+- SPS momentum term in eddy-viscosity form (nu0 + nu_t in the pair term; docs/turbulence.md).
 - Probes (sphysics_rough.probes, 100 Hz, ADV volume 6 mm x 6 mm, wave probes low-passed at 10 Hz
   like the flume's): a vertical ADV profile at the centreline x = L/2 at the heights of the source
   (condition 2: every 3 mm to 0.42 h, then 5 mm, 10 points; condition 8 and the others: 2 mm to 0.2 h,
@@ -73,6 +76,12 @@ pressure_gradient = "corrected_difference"
 shifting = 4.0
 # delta-SPH slows the late decay of the 2D flow (condition 8, dx 10 mm: U 0.43 against 0.35 m/s at 60 s)
 density_diffusion = 0.1
+# the density relaxes towards the particle spacing (time scale [s]): without it the shifted water
+# column inflates by a third within 30 s (docs/pressure.md)
+density_relaxation = 0.5
+# the eddy viscosity in the pair term also brakes rows of particles sliding over each other
+# (docs/turbulence.md)
+sps_form = "eddy_viscosity"
 slope = {s:g}
 c0 = {c0:.3g}
 
