@@ -3,6 +3,7 @@ channel and the Table 3.1 condition cases."""
 import math
 
 import numpy as np
+import pandas as pd
 import pytest
 
 import sphysics_rough as sr
@@ -233,3 +234,19 @@ def test_particle_shifting_regularises_a_disordered_channel():
         assert np.array_equal(sim.state()["mass"], mass0)
     assert spreads[2.0] < 0.7 * spreads[0.0], spreads
 
+
+
+@pytest.mark.parametrize("every", [0.25, 1.0])
+def test_steadiness_detection_of_a_settling_flow_with_noise(every):
+    # U(t) = U_inf + 0.05 exp(-t / 4 s) with 1 mm/s sample noise: the relative drift over 2 s
+    # falls below 1 % at t = 4 ln(0.05 (exp(0.5) - 1) / (0.01 * 0.43)) = 8.1 s (noise delays it)
+    from sphysics_rough.uniform_flow import steadiness, steady_since
+    cfg = load_case("condition8")
+    t = np.arange(0.0, 30.0 + 1e-9, every)
+    u = 0.43 + 0.05 * np.exp(-t / 4.0) + 0.001 * np.random.default_rng(2).standard_normal(len(t))
+    table = steadiness(pd.DataFrame({"time": t, "bulk_u": u}), cfg)
+    since = steady_since(table)
+    assert since is not None and 8.0 < since < 14.0, since
+    # a flow that keeps accelerating is never steady
+    table = steadiness(pd.DataFrame({"time": t, "bulk_u": 0.3 + 0.01 * t}), cfg)
+    assert steady_since(table) is None

@@ -15,14 +15,22 @@ from pathlib import Path
 
 import pandas as pd
 
+from sphysics_rough import io
+from sphysics_rough.config import CaseConfig
+from sphysics_rough.uniform_flow import summary
+
 
 def run_row(run: Path) -> dict:
-    s = json.loads((run / "summary.json").read_text())
-    steady = s.get("steady_since_s")
+    """The run's summary recomputed from its diagnostics with the current code (the window and
+    particle counts from its summary.json)."""
+    saved = json.loads((run / "summary.json").read_text())
+    cfg = CaseConfig.from_toml(run / "case.toml")
+    s = summary(cfg, io.read_diagnostics(run), saved["average_from_s"])
+    steady = s["steady_since_s"]
     return {
         "condition": s["condition"],
-        "particles": s["particles"],
-        "simulated_s": round(s["simulated_s"], 1),
+        "particles": saved["particles"],
+        "simulated_s": round(saved["simulated_s"], 1),
         "average_from_s": round(s["average_from_s"], 1),
         "U_sim": round(s["bulk_u_sim"], 3),
         "U_table": s["bulk_u_measured"],

@@ -75,16 +75,17 @@ def _parse_value(text: str):
     return text
 
 
-# measured throughput of the condition cases (SPS, corrected pressure, shifting, probes) with
-# 2 threads on this project's 2-vCPU machine kind, particle-steps/s: 2D condition 8 at dx 5 mm
-# 1.25 M, 3D half width at dx 10 mm 0.12 M (2026-12-13)
-EXPECTED_RATE = {2: 1.2e6, 3: 0.12e6}
+# measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
+# probes) with 2 threads on this project's 2-vCPU machine kind, particle-steps/s: 2D condition 8
+# at dx 5 mm 0.99 M (the README's main job, 260 s), 3D half width at dx 10 mm 0.12 M (2026-12-13)
+EXPECTED_RATE = {2: 1.0e6, 3: 0.12e6}
 
 
 def expected_cost(cfg: CaseConfig, n_particles: int) -> str:
     """A one-line estimate of steps and wall time, printed before a run starts."""
     gmax = max(abs(c) for c in cfg.gravity_vector)
-    dt = cfg.time.cfl * min(cfg.h / cfg.c0, math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
+    # the signal speed of the CFL limit is c + |u|, about 1.1 c0 with c0 chosen as 10 x the flow speed
+    dt = cfg.time.cfl * min(cfg.h / (1.1 * cfg.c0), math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
         else cfg.time.dt
     steps = cfg.time.end_time / dt
     wall = n_particles * steps / EXPECTED_RATE[cfg.dim]

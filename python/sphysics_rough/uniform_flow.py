@@ -24,18 +24,23 @@ def uniform_shear_velocity(cfg: CaseConfig) -> float:
 def steadiness(diag: pd.DataFrame, cfg: CaseConfig, window: float = 2.0, tolerance: float = 0.01) -> pd.DataFrame:
     """Per output: bulk velocity, its rate, u*_total, and whether the run is steady there, i.e.
     the bulk velocity changed by less than ``tolerance`` (relative) over the last ``window`` s
-    and u*_total is within 5 % of sqrt(g h S)."""
+    and u*_total is within 5 % of sqrt(g h S). The change and dU/dt come from a least-squares
+    line through the outputs of that window: point differences of outputs 0.25 s apart turn
+    bulk-velocity noise of 1 mm/s into a 10 % swing of u*_total and into false alarms. Before a
+    full window has passed, dU/dt is the local difference."""
     t = diag.time.to_numpy()
     u = diag.bulk_u.to_numpy()
     h, s = cfg.geometry.fill_depth, cfg.physics.slope
     g = float(np.linalg.norm(cfg.gravity_vector))
     dudt = np.gradient(u, t) if len(t) > 2 else np.zeros_like(u)
-    ustar_total = np.sqrt(np.clip(g * s * h - h * dudt, 0.0, None))
     drift = np.full(len(t), np.inf)
     for k in range(len(t)):
-        back = np.searchsorted(t, t[k] - window)
+        back = np.searchsorted(t, t[k] - window - 1e-9)
         if t[k] - t[0] >= window and back < k:
-            drift[k] = abs(u[k] - u[back]) / max(abs(u[k]), 1e-12)
+            slope = np.polyfit(t[back:k + 1] - t[k], u[back:k + 1], 1)[0]
+            dudt[k] = slope
+            drift[k] = abs(slope) * window / max(abs(float(np.mean(u[back:k + 1]))), 1e-12)
+    ustar_total = np.sqrt(np.clip(g * s * h - h * dudt, 0.0, None))
     ustar0 = uniform_shear_velocity(cfg)
     steady = (drift < tolerance) & (np.abs(ustar_total / ustar0 - 1.0) < 0.05)
     return pd.DataFrame({"time": t, "bulk_u": u, "dudt": dudt, "u_star_total": ustar_total,
