@@ -16,7 +16,7 @@ module sph_density_relaxation
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_neighbours, only: grid_t, grid_near_seam, grid_image
   implicit none
   private
   public :: density_relax, lattice_kernel_sum
@@ -55,20 +55,18 @@ contains
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: dt, tau, s0
-    integer :: i, j, k, image, k_lo, k_hi, d, sa
-    real(wp) :: xi(3), dr(3), sgn(3), cen(3), period(3), inv_period(3), r2, w, f, w0, sc
+    integer :: i, j, k, image, k_lo, k_hi, d
+    real(wp) :: xi(3), dr(3), sgn(3), cen(3), period(3), inv_period(3), r2, w, f, w0
     real(wp) :: rho_sum, w_sum, offset, weight, rate
     logical :: seam_i
     d = p%dim
     period(1:d) = g%period(1:d)
     inv_period(1:d) = g%inv_period(1:d)
-    sa = max(1, g%sym_axis)
-    sc = g%sym_coord
     rate = min(dt / tau, 1.0_wp)
     w0 = ker%w0
     ! new densities into rwork first: every particle sees the same configuration
     !$omp parallel do default(none) schedule(static) &
-    !$omp   shared(p, g, ker, d, period, inv_period, sa, sc, rate, s0, w0) &
+    !$omp   shared(p, g, ker, d, period, inv_period, rate, s0, w0) &
     !$omp   private(i, j, k, image, k_lo, k_hi, xi, dr, sgn, cen, r2, w, f, rho_sum, w_sum, offset, weight, seam_i)
     do i = 1, p%n
       p%rwork(i) = p%rho(i)
@@ -78,16 +76,7 @@ contains
       w_sum = w0
       cen = 0.0_wp
       do image = 1, merge(2, 1, g%nnb_m(i) > 0)
-        xi(1:d) = p%pos(:, i)
-        sgn = 1.0_wp
-        k_lo = 1
-        k_hi = g%nnb(i)
-        if (image == 2) then
-          xi(sa) = 2.0_wp * sc - xi(sa)
-          sgn(sa) = -1.0_wp
-          k_lo = g%nnb(i) + 1
-          k_hi = g%nnb(i) + g%nnb_m(i)
-        end if
+        call grid_image(g, i, p%pos(:, i), image, xi, sgn, k_lo, k_hi)
         do k = k_lo, k_hi
           j = g%nbr(k, i)
           dr(1:d) = p%pos(:, j) - xi(1:d)

@@ -10,7 +10,7 @@ module sph_mls_filter
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_neighbours, only: grid_t, grid_near_seam, grid_image
   implicit none
   private
   public :: mls_filter
@@ -22,14 +22,13 @@ contains
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
-    integer :: i, j, k, image, k_lo, k_hi, nd, sa, a, b, pass
+    integer :: i, j, k, image, k_lo, k_hi, nd, a, b, pass
     real(wp) :: xi(3), dr(3), sgn(3), r2, w, f, vw, beta(4), amat(4, 4), pv(4), num
     logical :: seam_i, singular
 
     nd = p%dim
-    sa = max(1, g%sym_axis)
     ! no internal procedures here: inside a parallel region they would see the shared copies
-    !$omp parallel do default(none) schedule(static) shared(p, g, ker, nd, sa) &
+    !$omp parallel do default(none) schedule(static) shared(p, g, ker, nd) &
     !$omp   private(i, j, k, image, k_lo, k_hi, a, b, pass, xi, dr, sgn, r2, w, f, vw, beta, amat, pv, num, &
     !$omp           seam_i, singular)
     do i = 1, p%n
@@ -54,16 +53,7 @@ contains
         end if
         ! image 2: i reflected at the symmetry plane over its mirror entries
         do image = 1, merge(2, 1, g%nnb_m(i) > 0)
-          xi(1:nd) = p%pos(:, i)
-          sgn = 1.0_wp
-          k_lo = 1
-          k_hi = g%nnb(i)
-          if (image == 2) then
-            xi(sa) = 2.0_wp * g%sym_coord - xi(sa)
-            sgn(sa) = -1.0_wp
-            k_lo = g%nnb(i) + 1
-            k_hi = g%nnb(i) + g%nnb_m(i)
-          end if
+          call grid_image(g, i, p%pos(:, i), image, xi, sgn, k_lo, k_hi)
           do k = k_lo, k_hi
             j = g%nbr(k, i)
             if (p%kind(j) /= kind_fluid) cycle

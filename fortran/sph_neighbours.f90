@@ -24,7 +24,7 @@ module sph_neighbours
   use sph_particles, only: particles_t, particles_permute, kind_fluid
   implicit none
   private
-  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam
+  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image
   public :: grid_restore_list
 
   !> Skin of the Verlet list as a fraction of the support 2h: 10 % gives ~21 % (2D) extra
@@ -145,6 +145,29 @@ contains
         .or. g%origin(d) + g%period(d) - x(d) < g%seam_width
     end do
   end function grid_near_seam
+
+  !> Image `image` of particle i at x: 1, i itself over its normal list entries; 2, i reflected
+  !> at the symmetry plane over its mirror entries. xi is the image's position, sgn the signs
+  !> that bring the image's vectors back into i's frame, k_lo:k_hi the list range of g%nbr(:, i).
+  pure subroutine grid_image(g, i, x, image, xi, sgn, k_lo, k_hi)
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: i, image
+    real(wp), intent(in) :: x(:)
+    real(wp), intent(out) :: xi(:), sgn(:)
+    integer, intent(out) :: k_lo, k_hi
+    integer :: sa
+    xi(1:size(x)) = x
+    sgn = 1.0_wp
+    k_lo = 1
+    k_hi = g%nnb(i)
+    if (image == 2) then
+      sa = max(1, g%sym_axis)
+      xi(sa) = 2.0_wp * g%sym_coord - xi(sa)
+      sgn(sa) = -1.0_wp
+      k_lo = g%nnb(i) + 1
+      k_hi = g%nnb(i) + g%nnb_m(i)
+    end if
+  end subroutine grid_image
 
   !> Largest squared displacement (minimum image on periodic axes) since the last build.
   real(wp) function max_displacement2(g, p) result(dmax2)
