@@ -250,3 +250,11 @@ def test_steadiness_detection_of_a_settling_flow_with_noise(every):
     # a flow that keeps accelerating is never steady
     table = steadiness(pd.DataFrame({"time": t, "bulk_u": 0.3 + 0.01 * t}), cfg)
     assert steady_since(table) is None
+
+
+def test_expected_cost_follows_the_end_time():
+    from sphysics_rough.case import expected_cost
+    cfg = load_case("condition8")
+    steps = [float(expected_cost(cfg, 1000, until).split("~")[1].split()[0].replace(",", ""))
+             for until in (None, 60.0)]
+    assert steps[1] == pytest.approx(steps[0] * 60.0 / cfg.time.end_time, rel=1e-3)

@@ -81,13 +81,14 @@ def _parse_value(text: str):
 EXPECTED_RATE = {2: 1.0e6, 3: 0.12e6}
 
 
-def expected_cost(cfg: CaseConfig, n_particles: int) -> str:
-    """A one-line estimate of steps and wall time, printed before a run starts."""
+def expected_cost(cfg: CaseConfig, n_particles: int, until: float | None = None) -> str:
+    """A one-line estimate of steps and wall time to t = until (default: the case's end time),
+    printed before a run starts."""
     gmax = max(abs(c) for c in cfg.gravity_vector)
     # the signal speed of the CFL limit is c + |u|, about 1.1 c0 with c0 chosen as 10 x the flow speed
     dt = cfg.time.cfl * min(cfg.h / (1.1 * cfg.c0), math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
         else cfg.time.dt
-    steps = cfg.time.end_time / dt
+    steps = (cfg.time.end_time if until is None else until) / dt
     wall = n_particles * steps / EXPECTED_RATE[cfg.dim]
     return (f"expected cost: {n_particles} particles x ~{steps:,.0f} steps (dt ~ {dt:.2g} s) = "
             f"{n_particles * steps / 1e6:,.0f} M particle-steps, ~{wall / 60:.1f} min on 2 cores")
@@ -186,7 +187,7 @@ def main(argv: list[str] | None = None) -> int:
         checkpoint.checkpoint_path(run_dir).unlink(missing_ok=True)
     print(f"{cfg.name}: {sim.n_particles} particles ({sim.initial.n_fluid} fluid), dim {cfg.dim}, "
           f"dx = {cfg.geometry.dx:g} m, h = {cfg.h:.4g} m, c0 = {cfg.c0:.3g} m/s -> {run_dir}")
-    print(expected_cost(cfg, sim.n_particles))
+    print(expected_cost(cfg, sim.n_particles, args.until))
     return _run_and_report(cfg, sim, run_dir, args, until=args.until, output_every=args.output_every,
                            resume_hint=f"{args.name} --resume {run_dir}")
 
