@@ -111,26 +111,10 @@ contains
         ': must lie in (0, ', dim, ') (div r of an interior particle is dim)'
       return
     end if
-    do k = 1, n_vel
-      do d = 1, dim
-        x = vel_xyz(dim * (k - 1) + d)
-        if (opt%periodic(d) == 0 .and. .not. (x >= opt%domain_min(d) .and. x <= opt%domain_max(d))) then
-          ierr = 1; write (errmsg, '(a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'velocity probe ', k - 1, &
-            ' coordinate ', d, ' = ', x, ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
-          return
-        end if
-      end do
-    end do
-    do k = 1, n_wave
-      do d = 1, dim - 1
-        x = wave_xy((dim - 1) * (k - 1) + d)
-        if (opt%periodic(d) == 0 .and. .not. (x >= opt%domain_min(d) .and. x <= opt%domain_max(d))) then
-          ierr = 1; write (errmsg, '(a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'wave probe ', k - 1, &
-            ' coordinate ', d, ' = ', x, ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
-          return
-        end if
-      end do
-    end do
+    call check_inside(opt, 'velocity probe ', vel_xyz, n_vel, dim, ierr, errmsg)
+    if (ierr /= 0) return
+    call check_inside(opt, 'wave probe ', wave_xy, n_wave, dim - 1, ierr, errmsg)
+    if (ierr /= 0) return
 
     pr%dim = dim
     pr%n_vel = n_vel
@@ -296,6 +280,30 @@ contains
   end subroutine free_surface_divergence
 
   ! -- internals -----------------------------------------------------------------------
+
+  !> ierr = 1 if a coordinate of one of the n points (ncoord each, packed) lies outside the
+  !> domain on a non-periodic axis; what names the point kind in the message.
+  subroutine check_inside(opt, what, xyz, n, ncoord, ierr, errmsg)
+    type(options_t), intent(in) :: opt
+    character(len=*), intent(in) :: what
+    real(wp), intent(in) :: xyz(:)
+    integer, intent(in) :: n, ncoord
+    integer, intent(out) :: ierr
+    character(len=*), intent(inout) :: errmsg
+    integer :: k, d
+    real(wp) :: x
+    ierr = 0
+    do k = 1, n
+      do d = 1, ncoord
+        x = xyz(ncoord * (k - 1) + d)
+        if (opt%periodic(d) == 0 .and. .not. (x >= opt%domain_min(d) .and. x <= opt%domain_max(d))) then
+          ierr = 1; write (errmsg, '(a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') what, k - 1, &
+            ' coordinate ', d, ' = ', x, ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
+          return
+        end if
+      end do
+    end do
+  end subroutine check_inside
 
   subroutine grow_buffer(pr, cap)
     type(probes_t), intent(inout) :: pr

@@ -36,6 +36,7 @@ module sph_solver
     type(eos_t) :: eos
     type(pair_params_t) :: pair
     type(roughness_t) :: roughness  !< bed frontal-area profile of the drag term
+    real(wp) :: relax_s0 = 1.0_wp  !< lattice kernel sum of the density relaxation (set up once)
     real(wp) :: time = 0.0_wp      !< simulated time [s]
     real(wp) :: dt = 0.0_wp        !< step to be taken next [s]
     real(wp) :: dt_last = 0.0_wp   !< step taken last [s]
@@ -112,6 +113,7 @@ contains
       call eos_init(s%eos, opt%rho0, opt%c0)
       call grid_init(s%grid, opt, p%n, ierr, errmsg)
       if (ierr /= 0) return
+      s%relax_s0 = lattice_kernel_sum(s%kernel, opt%dim, opt%dx)
       s%pair%eta2 = (0.1_wp * opt%h)**2
       s%pair%alpha = opt%alpha
       s%pair%nu0 = opt%nu0
@@ -263,7 +265,7 @@ contains
     if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
       call grid_update(s%grid, s%particles)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
-                         lattice_kernel_sum(s%kernel, s%particles%dim, s%opt%dx))
+                         s%relax_s0)
       call eos_update(s%eos, s%particles)
     end if
     ! density filters (the case allows one of them)
