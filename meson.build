@@ -14,9 +14,9 @@ fortranobject_c = incdir_f2py / 'fortranobject.c'
 
 # The core, in dependency order. Include files (*.inc) hold the specialised loop bodies.
 core_names = [
-  'sph_kinds.f90', 'sph_options.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
-  'sph_neighbours.f90', 'sph_boundaries.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_mls_filter.f90',
-  'sph_timestep.f90', 'sph_integrators.f90', 'sph_turbulence.f90', 'sph_roughness.f90', 'sph_shifting.f90',
+  'sph_kinds.f90', 'sph_timers.f90', 'sph_options.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
+  'sph_neighbours.f90', 'sph_shifting.f90', 'sph_boundaries.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_mls_filter.f90',
+  'sph_timestep.f90', 'sph_integrators.f90', 'sph_turbulence.f90', 'sph_roughness.f90',
   'sph_density_relaxation.f90', 'sph_pressure_split.f90', 'sph_probes.f90',
   'sph_solver.f90', 'sph_api.f90',
 ]
@@ -56,7 +56,7 @@ f90wrap_out = custom_target('f90wrap',
             'api_get_neighbour_reference', 'api_restore_neighbour_list', 'api_set_clock',
             'api_probes_setup', 'api_probes_pending', 'api_probes_take', 'api_probes_sample_now',
             'api_free_surface_divergence',
-            'api_probes_get_state', 'api_probes_set_state',
+            'api_probes_get_state', 'api_probes_set_state', 'api_phase_names',
             '--', '@INPUT@'],
   install: true,
   install_dir: shim_install + [py.get_install_dir() / 'sphysics_rough'])

@@ -8,6 +8,7 @@ module sph_api
   use sph_roughness, only: roughness_set_profile
   use sph_neighbours, only: grid_restore_list, grid_update
   use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence
+  use sph_timers, only: phase_names_csv
   !$ use omp_lib, only: omp_set_num_threads, omp_get_max_threads
   implicit none
   private
@@ -18,12 +19,18 @@ module sph_api
   public :: api_get_neighbour_reference, api_restore_neighbour_list, api_set_clock
   public :: api_probes_setup, api_probes_pending, api_probes_take, api_probes_sample_now
   public :: api_probes_get_state, api_probes_set_state
-  public :: api_free_surface_divergence
+  public :: api_free_surface_divergence, api_phase_names
 
   !> Number of entries written by api_diagnostics.
   integer, parameter, public :: n_diagnostics = 12
 
 contains
+
+  !> The names of the entries of solver_t%phase_seconds, comma-separated (sph_timers).
+  subroutine api_phase_names(names)
+    character(len=256), intent(out) :: names
+    names = phase_names_csv
+  end subroutine api_phase_names
 
   !> Allocates the particle arrays for n particles in dim dimensions.
   subroutine api_resize(s, dim, n, ierr, errmsg)

@@ -37,6 +37,7 @@ contains
     do d = 1, p%dim
       if (periodic(d) == 0) cycle
       period = domain_max(d) - domain_min(d)
+      !$omp parallel do default(none) shared(p, d, domain_min, domain_max, period) private(i)
       do i = 1, p%n
         if (p%pos(d, i) < domain_min(d) .or. p%pos(d, i) >= domain_max(d)) then
           p%pos(d, i) = p%pos(d, i) - period * floor((p%pos(d, i) - domain_min(d)) / period)
@@ -44,16 +45,19 @@ contains
           if (p%pos(d, i) >= domain_max(d)) p%pos(d, i) = domain_min(d)
         end if
       end do
+      !$omp end parallel do
     end do
     if (symmetry_axis > 0) then
       d = symmetry_axis
       plane = domain_max(d)
+      !$omp parallel do default(none) shared(p, d, plane) private(i)
       do i = 1, p%n
         if (p%kind(i) == kind_fluid .and. p%pos(d, i) > plane) then
           p%pos(d, i) = 2.0_wp * plane - p%pos(d, i)
           p%vel(d, i) = -p%vel(d, i)
         end if
       end do
+      !$omp end parallel do
     end if
   end subroutine domain_wrap
 

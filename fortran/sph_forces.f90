@@ -12,6 +12,7 @@ module sph_forces
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
   use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_shifting, only: shift_params_t
   implicit none
   private
   public :: pair_params_t, forces_compute, tensile_r, seam_pair_kept
@@ -37,6 +38,10 @@ module sph_forces
     !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
     !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
     real(wp) :: nu_t_weight = 0.0_wp
+    !> the modified SPS: kernel average of the strain rate of the previous evaluation (sph_turbulence)
+    logical :: strain_average = .false.
+    !> particle shifting sums (sph_shifting), on the first evaluation of a step
+    type(shift_params_t) :: shift
   end type pair_params_t
 
 contains
@@ -99,7 +104,9 @@ contains
     end if
   end function kgc_solve
 
-  !> acc (without body force), drho, xsph and visc_rate of every particle.
+  !> acc (without body force), drho, xsph and visc_rate of every particle; with the options that
+  !> ask for them, the velocity gradient (SPS), the kernel average of rwork(1:n) (the strain rate
+  !> of the previous evaluation) into rwork(n+1:2n), and the shifting sums into p%shift.
   subroutine forces_compute(p, g, ker, prm, visc)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
@@ -111,146 +118,162 @@ contains
     ndim = p%dim
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
       call rates_2d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
       call rates_2d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
       call rates_2d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
       call rates_2d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
       call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
       call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
       call rates_3d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
       call rates_3d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
       call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
       call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
       call rates_3d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
     if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
       call rates_3d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad)
+        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
+        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
   end subroutine forces_compute
 
   subroutine rates_2d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_artificial
 
   subroutine rates_2d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_laminar
 
   subroutine rates_2d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_sps
 
   subroutine rates_2d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_2d_cubic_sps_modified
 
   subroutine rates_2d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_artificial
 
   subroutine rates_2d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_laminar
 
   subroutine rates_2d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_sps
 
   subroutine rates_2d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_2d_wendland_sps_modified
 
   subroutine rates_3d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_artificial
 
   subroutine rates_3d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_laminar
 
   subroutine rates_3d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_sps
 
   subroutine rates_3d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_3d_cubic_sps_modified
 
   subroutine rates_3d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_artificial
 
   subroutine rates_3d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_laminar
 
   subroutine rates_3d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_sps
 
   subroutine rates_3d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad)
+                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
     integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
     include 'sph_rates_body.inc'
   end subroutine rates_3d_wendland_sps_modified

@@ -11,6 +11,11 @@ type(pair_params_t), intent(in) :: prm
 real(wp), intent(in) :: sps_tau(ndim * ndim, n), nu_t(n)
 real(wp), intent(out) :: acc(ndim, n), drho(n), xsph(ndim, n), visc_rate(n)
 real(wp), intent(inout) :: vel_grad(ndim * ndim, n)
+! the modified SPS's strain rate (of the previous evaluation) and its kernel average
+real(wp), intent(in) :: strain(n)
+real(wp), intent(inout) :: strain_avg(n)
+! particle shifting: shift, velocity and density corrections (sph_shifting)
+real(wp), intent(inout) :: shift_out(2 * ndim + 1, n)
 
 integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
@@ -26,6 +31,10 @@ real(wp) :: img(ndim)
 real(wp) :: pg_img(ndim), kgc_img(ndim * ndim), pg_i(ndim), kgc_i(ndim * ndim), vol_j, pdiff
 real(wp) :: ps_img(ndim), ps_i(ndim), det_i, wdiff, t_w(g%max_nb)
 logical :: diff_form
+! strain average and shifting sums (optional terms)
+real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r, clump
+real(wp) :: shift(ndim), nrm(ndim), len_n, len_s
+logical :: do_avg, do_shift
 ! per-thread scratch of the three passes, one slot per list entry
 integer :: jl(g%max_nb)
 real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb), t_drho(g%max_nb), t_acc(ndim, g%max_nb), t_xsph(ndim, g%max_nb), &
@@ -37,9 +46,13 @@ inv_period = g%inv_period(1:ndim)
 sa = max(1, g%sym_axis)
 sc = g%sym_coord
 diff_form = prm%pressure_form == 1
+do_avg = prm%strain_average
+do_shift = prm%shift%active
 !$omp parallel do default(none) schedule(static) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
-!$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form) &
+!$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
+!$omp          do_avg, do_shift) &
+!$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
 !$omp   private(pg_img, kgc_img, pg_i, kgc_i, vol_j, pdiff, ps_img, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad, t_f, ddt, drho_h, keep, img) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
@@ -59,6 +72,19 @@ do i = 1, n
     pg_i = 0.0_wp
     kgc_i = 0.0_wp
     ps_i = 0.0_wp
+  end if
+  if (do_avg) then
+    ! the particle itself is part of the kernel average
+    vol_j = mass(i) / rho_i * ker%w0
+    num_s = vol_j * strain(i)
+    den_s = vol_j
+  end if
+  if (do_shift) then
+    grad_c = 0.0_wp
+    grad_n = 0.0_wp
+    grad_u = 0.0_wp
+    grad_rho = 0.0_wp
+    div_r = 0.0_wp
   end if
   ! image 1: i itself over its normal entries; image 2 (near a symmetry plane): i reflected
   ! over its mirror entries, vector results reflected back (sgn)
@@ -217,6 +243,38 @@ do i = 1, n
         ps_i = ps_i + sgn * ps_img
         kgc_i = kgc_i + sgn2 * kgc_img
       end if
+      if (do_avg) then
+        ! the modified SPS: Shepard average of the strain rate over the fluid neighbours (sph_turbulence)
+        do k = 1, m
+          j = jl(k)
+          if (kind(j) /= kind_fluid) cycle
+          vol_j = mass(j) / rho(j) * t_w(k)
+          num_s = num_s + vol_j * strain(j)
+          den_s = den_s + vol_j
+        end do
+      end if
+      if (do_shift) then
+        ! particle shifting (sph_shifting): the concentration gradient with the anti-clumping factor
+        ! (walls count, so fluid is not shifted into them), the plain gradient and the divergence of
+        ! position for the free-surface test, and the fluid's velocity and density gradients for the
+        ! first-order corrections; a mirror image's vectors are reflected back (sgn)
+        do k = 1, m
+          j = jl(k)
+          vol_j = mass(j) / rho(j)
+          gradw = sgn * (t_f(k) * drl(:, k))
+          clump = 1.0_wp + 0.2_wp * (t_w(k) * prm%shift%inv_w_dx)**4
+          grad_c = grad_c + (vol_j * clump) * gradw
+          grad_n = grad_n + vol_j * gradw
+          div_r = div_r - vol_j * t_f(k) * r2l(k)
+          if (kind(j) /= kind_fluid) cycle
+          do b = 1, ndim
+            do a = 1, ndim
+              grad_u(a, b) = grad_u(a, b) + vol_j * sgn(a) * (vel(a, j) - vi(a)) * gradw(b)
+            end do
+          end do
+          grad_rho = grad_rho + vol_j * (rho(j) - rho_i) * gradw
+        end do
+      end if
     else
       ! boundary particles: continuity only, over their fluid neighbours
       do k = k_lo, k_hi
@@ -248,6 +306,31 @@ do i = 1, n
     wdiff = min(max((det_i - 0.45_wp) / 0.25_wp, 0.0_wp), 1.0_wp)
     ! the sums above hold the symmetric pressure term (-ps_i): swap the share wdiff of it
     acc_i = acc_i + wdiff * (ps_i - kgc_solve(ndim, kgc_i, pg_i) / rho_i)
+  end if
+  if (kind(i) == kind_fluid) then
+    if (do_avg) strain_avg(i) = num_s / den_s
+    if (do_shift) then
+      ! dr = -D grad C; on a free surface only its tangential part, so particles are not pushed
+      ! out of the fluid (the normal points out of the fluid, against the plain gradient)
+      shift = -prm%shift%diffusion * grad_c
+      if (div_r < prm%shift%surface_div) then
+        len_n = sqrt(sum(grad_n * grad_n))
+        if (len_n > 0.0_wp) then
+          nrm = -grad_n / len_n
+          shift = shift - sum(shift * nrm) * nrm
+        end if
+      end if
+      len_s = sqrt(sum(shift * shift))
+      if (len_s > prm%shift%max_shift) shift = shift * (prm%shift%max_shift / len_s)
+      shift_out(1:ndim, i) = shift
+      do a = 1, ndim
+        shift_out(ndim + a, i) = sum(grad_u(a, :) * shift)
+      end do
+      shift_out(2 * ndim + 1, i) = sum(grad_rho * shift)
+    end if
+  else
+    if (do_avg) strain_avg(i) = strain(i)
+    if (do_shift) shift_out(:, i) = 0.0_wp
   end if
   acc(:, i) = acc_i
   xsph(:, i) = xsph_i

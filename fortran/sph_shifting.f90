@@ -1,33 +1,44 @@
-!> Particle shifting (Lind et al. 2012; Skillen et al. 2013): after each step every fluid particle
-!> moves by dr = -D grad C, D = A h U dt (U the largest fluid speed), down the gradient of the particle concentration
+!> Particle shifting (Lind et al. 2012; Skillen et al. 2013): every fluid particle moves by
+!> dr = -D grad C, D = A h U dt (U the largest fluid speed), down the gradient of the particle concentration
 !>   C_i = sum_j V_j W_ij   (with the anti-clumping factor 1 + 0.2 (W_ij / W(dx))^4),
 !> and its velocity and density are corrected to first order, phi += dr . grad phi.
 !> Why: once the initial lattice of a sheared flow breaks up, the disordered particles interact
 !> through pressure forces that carry a spurious shear stress (a numerical viscosity far above the
 !> closure's); keeping the distribution near-uniform removes that. On a free surface (divergence
-!> of position below dim - 1/2) only the tangential part of the shift is kept. Specialised per
-!> dimension and kernel like sph_density_filter; gather form (bitwise thread-independent).
+!> of position below dim - 1/2) only the tangential part of the shift is kept.
+!> The sums are taken inside the pair loop (sph_rates_body.inc) of the first force evaluation of a
+!> step, on the state the previous step left and with that step's dt, and the shift is applied
+!> right after that evaluation, before the step starts from the shifted state: the same sums on
+!> the same configuration as a pass of its own after the step, without the extra neighbour
+!> sweep. (The rates of that first evaluation see the configuration before the shift, a
+!> difference of the order of the shift's own first-order correction.)
 module sph_shifting
   use sph_kinds, only: wp
-  use sph_options, only: kernel_cubic, kernel_wendland
   use sph_particles, only: particles_t, kind_fluid
-  use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_kernels, only: kernel_t, kernel_eval
   implicit none
   private
-  public :: shifting_apply
+  public :: shift_params_t, shifting_setup, shifting_move
+
+  !> The scalars of one shift (for the pair loop).
+  type shift_params_t
+    logical :: active = .false.          !< take the shifting sums in this evaluation
+    real(wp) :: diffusion = 0.0_wp       !< D = A h U dt
+    real(wp) :: inv_w_dx = 1.0_wp        !< 1 / W(dx), the scale of the anti-clumping term
+    real(wp) :: max_shift = 0.0_wp       !< safeguard on the shift length
+    real(wp) :: surface_div = 0.0_wp     !< divergence of position below which a particle is on a free surface
+  end type shift_params_t
 
 contains
 
-  !> Shifts the fluid particles with coefficient A (> 0) for a step of length dt.
-  subroutine shifting_apply(p, g, ker, coefficient, dt, dx)
-    type(particles_t), intent(inout) :: p
-    type(grid_t), intent(in) :: g
+  !> The shift's scalars for coefficient A (> 0) after a step of length dt.
+  subroutine shifting_setup(sp, p, ker, coefficient, dt, dx)
+    type(shift_params_t), intent(out) :: sp
+    type(particles_t), intent(in) :: p
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: coefficient, dt, dx
-    integer :: i, d
-    real(wp) :: speed
-    d = p%dim
+    integer :: i
+    real(wp) :: speed, f, w_dx
     ! largest fluid speed (a max reduction is exact, so thread-independent)
     speed = 0.0_wp
     !$omp parallel do default(none) shared(p) private(i) reduction(max: speed)
@@ -35,15 +46,27 @@ contains
       if (p%kind(i) == kind_fluid) speed = max(speed, sqrt(sum(p%vel(:, i)**2)))
     end do
     !$omp end parallel do
-    if (d == 2 .and. ker%kind == kernel_cubic) &
-      call shift_2d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
-    if (d == 2 .and. ker%kind == kernel_wendland) &
-      call shift_2d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
-    if (d == 3 .and. ker%kind == kernel_cubic) &
-      call shift_3d_cubic(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
-    if (d == 3 .and. ker%kind == kernel_wendland) &
-      call shift_3d_wendland(p%n, p%pos, p%vel, p%rho, p%mass, p%kind, g, ker, dt, coefficient, dx, speed, p%shift)
-    ! applied after all shifts are known, so every particle saw the same configuration
+    sp%active = .true.
+    ! D = A h U dt (Skillen et al. 2013), U the largest fluid speed (Xu et al. 2009) rather than
+    ! the particle's own: the slow fluid in a drag layer is sheared and disordered by the fast
+    ! flow above, and a local |u| would leave it unshifted (measured: the lattice then breaks up
+    ! in the drag layer first)
+    sp%diffusion = coefficient * ker%h * speed * dt
+    ! W at the particle spacing, the scale of the anti-clumping term (Lind et al. 2012)
+    call kernel_eval(ker, dx, w_dx, f)
+    sp%inv_w_dx = 1.0_wp / w_dx
+    ! the divergence of position is dim inside the fluid and about dim/2 on a free surface
+    sp%surface_div = real(p%dim, wp) - 0.5_wp
+    ! a safeguard well inside the Verlet skin (0.2 h): the shift is a small correction per step
+    sp%max_shift = 0.05_wp * ker%h
+  end subroutine shifting_setup
+
+  !> Moves the fluid particles by the shifts of the pair loop (p%shift), all at once so that
+  !> every particle saw the same configuration.
+  subroutine shifting_move(p)
+    type(particles_t), intent(inout) :: p
+    integer :: i, d
+    d = p%dim
     !$omp parallel do default(none) shared(p, d) private(i)
     do i = 1, p%n
       if (p%kind(i) /= kind_fluid) cycle
@@ -52,26 +75,6 @@ contains
       p%rho(i) = p%rho(i) + p%shift(2 * d + 1, i)
     end do
     !$omp end parallel do
-  end subroutine shifting_apply
-
-  subroutine shift_2d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
-    include 'sph_shifting_body.inc'
-  end subroutine shift_2d_cubic
-
-  subroutine shift_2d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
-    include 'sph_shifting_body.inc'
-  end subroutine shift_2d_wendland
-
-  subroutine shift_3d_cubic(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
-    include 'sph_shifting_body.inc'
-  end subroutine shift_3d_cubic
-
-  subroutine shift_3d_wendland(n, pos, vel, rho, mass, kind, g, ker, dt, coefficient, dx, speed, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
-    include 'sph_shifting_body.inc'
-  end subroutine shift_3d_wendland
+  end subroutine shifting_move
 
 end module sph_shifting

@@ -1,7 +1,8 @@
 !> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
 module sph_solver
   use sph_kinds, only: wp, max_dim, errmsg_len
-  use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, integrator_symplectic, integrator_verlet
+  use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, visc_sps_modified, &
+                         integrator_symplectic, integrator_verlet
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
@@ -12,13 +13,16 @@ module sph_solver
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final, &
                              integrator_verlet_update
   use sph_timestep, only: timestep_limit
-  use sph_turbulence, only: sps_update
+  use sph_turbulence, only: sps_update, sps_strain_magnitude
   use sph_roughness, only: roughness_t, roughness_apply
-  use sph_shifting, only: shifting_apply
+  use sph_shifting, only: shifting_setup, shifting_move
   use sph_density_relaxation, only: density_relax, lattice_kernel_sum
   use sph_mls_filter, only: mls_filter
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
+  use sph_timers, only: n_phases, wall_seconds, phase_neighbours, phase_wall_velocity, phase_pair_forces, &
+                        phase_sps, phase_body_forces, phase_integrate, phase_shifting, phase_density_relax, &
+                        phase_density_filter, phase_checks, phase_probes
   implicit none
   private
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
@@ -43,6 +47,7 @@ module sph_solver
     integer :: step = 0            !< steps taken
     integer :: ready = 0           !< 1 after a successful solver_setup
     type(probes_t) :: probes       !< virtual instruments (inactive unless a case defines them)
+    real(wp) :: phase_seconds(n_phases) = 0.0_wp  !< wall time per phase (sph_timers), summed over the run
   end type solver_t
 
 contains
@@ -161,28 +166,71 @@ contains
     if (s%ready /= 1) then
       ierr = 1; errmsg = 'the solver is not set up: call setup after setting options and particles'; return
     end if
-    call solver_stage(s)
+    call solver_stage(s, first=.false.)
   end subroutine solver_evaluate_rates
 
-  !> One force evaluation: wrap, neighbour list (rebuilt only when stale), pair loop, body
-  !> force and boundary rates.
-  subroutine solver_stage(s)
+  !> One force evaluation: wrap, neighbour list (rebuilt only when stale), the walls' no-slip
+  !> velocity, the pair loop, body force and drag, the SPS stress for the next evaluation. On the
+  !> first evaluation of a step the pair loop also takes the shifting sums (applied by
+  !> solver_step); with the modified SPS it averages the strain rate of the previous evaluation.
+  subroutine solver_stage(s, first)
     type(solver_t), intent(inout) :: s
+    logical, intent(in) :: first   !< the first evaluation of a time step (shifting happens there)
     integer :: visc
+    real(wp) :: t
+    t = wall_seconds()
     call wrap_domain(s)
+    call lap(s, phase_checks, t)
     call grid_update(s%grid, s%particles)
+    call lap(s, phase_neighbours, t)
     call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1)
+    call lap(s, phase_wall_velocity, t)
     visc = s%opt%viscosity
+    ! the modified SPS averages the strain rate of the previous evaluation in the pair loop
+    s%pair%strain_average = visc == visc_sps_modified
+    if (s%pair%strain_average) call sps_strain_magnitude(s%particles)
+    ! the shift of the step just taken (none before the first step: dt_last = 0)
+    s%pair%shift%active = .false.
+    if (first .and. s%opt%shifting > 0.0_wp .and. s%dt_last > 0.0_wp) &
+      call shifting_setup(s%pair%shift, s%particles, s%kernel, s%opt%shifting, s%dt_last, s%opt%dx)
     if (s%opt%pressure_split == 1) call pressure_split_pair_pressure(s%particles, s%opt%rho0, &
       s%opt%gravity(s%opt%dim), s%opt%pressure_split_level)
+    call lap(s, phase_sps, t)
     call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
+    call lap(s, phase_pair_forces, t)
     call add_body_force(s%particles, s%opt%gravity)
     if (s%opt%pressure_split == 1) call pressure_split_body_force(s%particles, s%opt%rho0, &
       s%opt%gravity(s%opt%dim), s%opt%pressure_split_level)
     call roughness_apply(s%particles, s%roughness, s%opt)
+    call lap(s, phase_body_forces, t)
     ! the SPS stress of this evaluation is used by the next one
-    if (visc >= visc_sps) call sps_update(s%particles, s%opt, s%grid, s%kernel)
+    if (visc >= visc_sps) call sps_update(s%particles, s%opt)
+    call lap(s, phase_sps, t)
   end subroutine solver_stage
+
+  !> Moves the particles by the shift that the first evaluation of the step computed (if any):
+  !> the step then starts from the shifted state.
+  subroutine apply_shift(s)
+    type(solver_t), intent(inout) :: s
+    real(wp) :: t
+    if (.not. s%pair%shift%active) return
+    t = wall_seconds()
+    call shifting_move(s%particles)
+    call eos_update(s%eos, s%particles)
+    call wrap_domain(s)
+    call lap(s, phase_shifting, t)
+  end subroutine apply_shift
+
+  !> Adds the wall time since t to phase `phase` and restarts t.
+  subroutine lap(s, phase, t)
+    type(solver_t), intent(inout) :: s
+    integer, intent(in) :: phase
+    real(wp), intent(inout) :: t
+    real(wp) :: now
+    now = wall_seconds()
+    s%phase_seconds(phase) = s%phase_seconds(phase) + (now - t)
+    t = now
+  end subroutine lap
 
   !> Periodic wrap and symmetry-plane reflection of the particles.
   subroutine wrap_domain(s)
@@ -212,7 +260,7 @@ contains
     type(solver_t), intent(inout) :: s
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
-    real(wp) :: dt, dt_next, rho_floor, nu_dt
+    real(wp) :: dt, dt_next, rho_floor, nu_dt, t
     logical :: bnd
 
     ierr = 0
@@ -230,14 +278,18 @@ contains
     if (s%opt%integrator == integrator_verlet) then
       call verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next)
     else
-      call solver_stage(s)
+      call solver_stage(s, first=.true.)
+      call apply_shift(s)
+      t = wall_seconds()
       dt_next = huge(1.0_wp)
       if (s%opt%variable_dt == 1) dt_next = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
       call integrator_save_start(s%particles)
       call integrator_linear_update(s%particles, 0.5_wp * dt, s%opt%xsph_eps, bnd, rho_floor)
       call eos_update(s%eos, s%particles)
+      call lap(s, phase_integrate, t)
 
-      call solver_stage(s)
+      call solver_stage(s, first=.false.)
+      t = wall_seconds()
       if (s%opt%integrator == integrator_symplectic) then
         call integrator_symplectic_final(s%particles, dt, bnd, rho_floor)
       else
@@ -245,7 +297,9 @@ contains
       end if
       call eos_update(s%eos, s%particles)
       if (s%opt%variable_dt == 1) dt_next = min(dt_next, timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt))
+      call lap(s, phase_integrate, t)
     end if
+    t = wall_seconds()
 
     s%step = s%step + 1
     s%time = s%time + dt
@@ -254,28 +308,28 @@ contains
 
     ! end-of-step state inside the domain (outputs, checks)
     call wrap_domain(s)
-    if (s%opt%shifting > 0.0_wp) then
-      call grid_update(s%grid, s%particles)
-      call shifting_apply(s%particles, s%grid, s%kernel, s%opt%shifting, dt, s%opt%dx)
-      call eos_update(s%eos, s%particles)
-      call wrap_domain(s)
-    end if
+    call lap(s, phase_checks, t)
     ! the relaxation is slow (tau of 0.1-1 s against steps of 1e-4 s): every relax_interval steps
     ! with the rate of that many steps costs a tenth and acts the same
     if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
       call grid_update(s%grid, s%particles)
+      call lap(s, phase_neighbours, t)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
                          s%relax_s0)
       call eos_update(s%eos, s%particles)
+      call lap(s, phase_density_relax, t)
     end if
     ! density filters (the case allows one of them)
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then
       call grid_update(s%grid, s%particles)
+      call lap(s, phase_neighbours, t)
       if (every_nth(s%step, s%opt%shepard_interval)) call shepard_filter(s%particles, s%grid, s%kernel)
       if (every_nth(s%step, s%opt%mls_interval)) call mls_filter(s%particles, s%grid, s%kernel)
       call eos_update(s%eos, s%particles)
+      call lap(s, phase_density_filter, t)
     end if
     call solver_check(s, ierr, errmsg)
+    call lap(s, phase_checks, t)
   end subroutine solver_step
 
   !> True on every interval-th step; interval <= 0 means never.
@@ -297,8 +351,11 @@ contains
     real(wp), intent(in) :: rho_floor, nu_dt
     real(wp), intent(out) :: dt_next
     logical :: euler
+    real(wp) :: t
     if (s%step == 0) call integrator_save_start(s%particles)
-    call solver_stage(s)
+    call solver_stage(s, first=.true.)
+    call apply_shift(s)
+    t = wall_seconds()
     dt_next = dt
     if (s%opt%variable_dt == 1) then
       dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
@@ -307,6 +364,7 @@ contains
     euler = mod(s%step + 1, s%opt%verlet_euler_every) == 0 .or. (s%step == 0 .and. s%opt%verlet_first_euler == 1)
     call integrator_verlet_update(s%particles, dt, s%opt%xsph_eps, euler, bnd, rho_floor)
     call eos_update(s%eos, s%particles)
+    call lap(s, phase_integrate, t)
   end subroutine verlet_step
 
   !> Steps until time >= t_end or max_steps steps were taken; stops at the first error.
@@ -317,6 +375,7 @@ contains
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: k
+    real(wp) :: t
     ierr = 0
     errmsg = ''
     do k = 1, max_steps
@@ -325,7 +384,11 @@ contains
       call solver_step(s, ierr, errmsg)
       if (ierr /= 0) return
       ! probes only read the state: the run is the same with or without them
-      if (probes_due(s%probes, s%time)) call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step)
+      if (probes_due(s%probes, s%time)) then
+        t = wall_seconds()
+        call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step)
+        call lap(s, phase_probes, t)
+      end if
     end do
   end subroutine solver_advance
 
@@ -336,11 +399,46 @@ contains
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: i, d, worst, worst_axis
-    real(wp) :: lo, hi, dev, worst_dev, v2
+    real(wp) :: lo, hi, dev, worst_dev, v2, worst_rho, worst_pos
+    logical :: bad_value
     character(len=8) :: kname
 
     ierr = 0
     errmsg = ''
+    associate (p => s%particles, opt => s%opt)
+      ! the common case, a healthy state, costs one parallel sweep of exact reductions; only a
+      ! failed check searches (serially) for the particle to name
+      lo = opt%rho_min_ratio * opt%rho0
+      hi = opt%rho_max_ratio * opt%rho0
+      bad_value = .false.
+      worst_rho = 0.0_wp
+      worst_pos = 0.0_wp
+      !$omp parallel do default(none) shared(s, lo, hi) private(i, d, v2) &
+      !$omp   reduction(.or.: bad_value) reduction(max: worst_rho, worst_pos)
+      do i = 1, s%particles%n
+        v2 = sum(s%particles%pos(:, i)**2) + sum(s%particles%vel(:, i)**2) + s%particles%rho(i)
+        bad_value = bad_value .or. .not. (abs(v2) <= huge(1.0_wp))
+        worst_rho = max(worst_rho, lo - s%particles%rho(i), s%particles%rho(i) - hi)
+        do d = 1, s%opt%dim
+          if (s%opt%periodic(d) == 1) cycle
+          worst_pos = max(worst_pos, s%opt%domain_min(d) - s%particles%pos(d, i), &
+                          s%particles%pos(d, i) - s%opt%domain_max(d))
+        end do
+      end do
+      !$omp end parallel do
+      if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) call name_the_failure()
+      if (ierr /= 0) return
+      if (opt%variable_dt == 1 .and. s%dt < opt%dt_min) then
+        ierr = 5
+        write (errmsg, '(a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'time step collapsed at step ', s%step, ', t = ', &
+          s%time, ' s: dt = ', s%dt, ' below dt_min = ', opt%dt_min, ' (the flow is blowing up)'
+      end if
+    end associate
+
+  contains
+
+    !> The serial search of the failed check: the particle and quantity to name.
+    subroutine name_the_failure()
     associate (p => s%particles, opt => s%opt)
       ! non-finite state (the smallest id, for a reproducible message)
       worst = 0
@@ -404,12 +502,8 @@ contains
           '] (enlarge domain_min/domain_max)'
         return
       end if
-      if (opt%variable_dt == 1 .and. s%dt < opt%dt_min) then
-        ierr = 5
-        write (errmsg, '(a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'time step collapsed at step ', s%step, ', t = ', &
-          s%time, ' s: dt = ', s%dt, ' below dt_min = ', opt%dt_min, ' (the flow is blowing up)'
-      end if
     end associate
+    end subroutine name_the_failure
   end subroutine solver_check
 
 end module sph_solver

@@ -10,17 +10,15 @@
 !> averaged over the kernel (Shepard): a mixing-length model is a model of the mean shear,
 !> and particle-scale noise in |S| would otherwise become eddy viscosity (a disordered
 !> particle arrangement then brakes the flow). The stress computed after a force evaluation
-!> is used by the next one (one-stage lag, as upstream SPHysics).
+!> is used by the next one (one-stage lag, as upstream SPHysics); the modified SPS takes its
+!> kernel average in the gather pass of that next evaluation (sph_gather), on its positions.
 module sph_turbulence
   use sph_kinds, only: wp, pi
   use sph_options, only: options_t, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid
-  use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t
-  use sph_density_filter, only: kernel_average
   implicit none
   private
-  public :: sps_update, mixing_length
+  public :: sps_update, sps_strain_magnitude, sps_eddy_viscosity, mixing_length
 
   real(wp), parameter :: kappa = 0.41_wp
 
@@ -37,12 +35,21 @@ contains
     lm = depth * kappa * xi * sqrt(1.0_wp - xi) / (1.0_wp + pi * wake * xi * sin(pi * xi))
   end function mixing_length
 
-  !> Eddy viscosity and SPS stress of every fluid particle from its velocity gradient.
-  subroutine sps_update(p, opt, g, ker)
+  !> Eddy viscosity and SPS stress of every fluid particle from the velocity gradient of the
+  !> evaluation just made (the standard SPS, no neighbours needed): used by the next evaluation.
+  subroutine sps_update(p, opt)
     type(particles_t), intent(inout) :: p
     type(options_t), intent(in) :: opt
-    type(grid_t), intent(in) :: g
-    type(kernel_t), intent(in) :: ker
+    call sps_strain_magnitude(p)
+    call sps_eddy_viscosity(p, opt)
+  end subroutine sps_update
+
+  !> Eddy viscosity and SPS stress of every fluid particle from its velocity gradient, |S| in
+  !> rwork(1:n) (sps_strain_magnitude) and, for the modified SPS, the kernel average of |S| in
+  !> rwork(n+1:2n) (the gather pass, sph_gather).
+  subroutine sps_eddy_viscosity(p, opt)
+    type(particles_t), intent(inout) :: p
+    type(options_t), intent(in) :: opt
     integer :: i, a, b, d, trace_dim
     real(wp) :: s(3, 3), s2, smag, trace, l, l_smag, dl, ci_term, lm
     logical :: modified
@@ -55,9 +62,6 @@ contains
     ! the deviator's trace divisor: dim, or 3 as upstream SPHysics 2D (a 3D form, quirk 9)
     trace_dim = d
     if (opt%sps_trace_dim > 0) trace_dim = opt%sps_trace_dim
-    ! |S| of every particle into rwork(1:n); its kernel average into rwork(n+1:2n)
-    call strain_magnitude(p)
-    if (modified) call kernel_average(p, g, ker, p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n))
     !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified, trace_dim) &
     !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm)
     do i = 1, p%n
@@ -103,10 +107,10 @@ contains
       p%sps_tau(1:d * d, i) = p%sps_tau(1:d * d, i) / p%rho(i)
     end do
     !$omp end parallel do
-  end subroutine sps_update
+  end subroutine sps_eddy_viscosity
 
   !> rwork(i) = |S| of particle i.
-  subroutine strain_magnitude(p)
+  subroutine sps_strain_magnitude(p)
     type(particles_t), intent(inout) :: p
     integer :: i, a, b, d
     real(wp) :: s2, sab
@@ -123,6 +127,6 @@ contains
       p%rwork(i) = sqrt(2.0_wp * s2)
     end do
     !$omp end parallel do
-  end subroutine strain_magnitude
+  end subroutine sps_strain_magnitude
 
 end module sph_turbulence

@@ -114,8 +114,11 @@ def _zigzag_acceleration(form, zigzag, dim=2):
     z = sim.view("pos")[-1]
     sign = np.where(np.round(z / dx - 0.5).astype(int) % 2 == 0, 1.0, -1.0)
     sim.view("vel")[0, fluid] = 2.0 * (z[fluid] - 0.5 * depth) + zigzag * sign[fluid]
-    sim.evaluate_rates()        # velocity gradient and eddy viscosity (used one stage later)
-    sim.evaluate_rates()
+    # the velocity gradient of an evaluation gives the strain rate; the next evaluation averages
+    # it over the kernel (the modified SPS, in the pair loop) and sets the eddy viscosity, which
+    # the evaluation after that uses
+    for _ in range(3):
+        sim.evaluate_rates()
     # the evaluation sorts the particles by cell: positions and kinds again, in the new order
     fluid = sim.view("kind") == 0
     z = sim.view("pos")[-1]

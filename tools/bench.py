@@ -11,6 +11,19 @@ usage: python tools/bench.py [--steps N] [--dx 0.03 0.015] [--threads 1 2] [--no
 
 --start T times the steps after T seconds of simulated collapse (moving water, frequent
 neighbour-list rebuilds) instead of from rest.
+
+Condition cases (the flume physics, as the case defines it):
+
+usage: python tools/bench.py --case condition8 [--dim 3] [--from RUN] [--variants default bare verlet]
+                             [--threads 1 2] [--steps N] [--set key=value ...]
+
+--from RUN starts every variant from the checkpoint of a developed run of the same case
+(RUN/checkpoint.h5; the variant's physics on that particle state), so the timing sees the
+developed flow (frequent neighbour-list rebuilds) rather than the lattice start. Variants:
+default (the case as it is), bare (symmetric pressure, artificial viscosity 0.1, no shifting,
+delta-SPH, density relaxation or drag: the bare pair loop), verlet (the case with the
+one-evaluation Verlet step). Prints M particle-steps/s, M particle force evaluations/s and
+the share of each phase of the step (the core's timers, sph_timers).
 """
 from __future__ import annotations
 
@@ -45,14 +58,109 @@ def bench_one(dx: float, threads: int, steps: int, no_slip: bool, start: float) 
             "vs_upstream_1core": round(rate / UPSTREAM_PARTICLE_STEPS_PER_S.get(dx, float("nan")), 2)}
 
 
+VARIANTS = {
+    "default": {},
+    "bare": {"physics.pressure_gradient": "symmetric", "physics.viscosity": "artificial", "physics.alpha": 0.1,
+             "physics.shifting": 0.0, "physics.density_diffusion": 0.0, "physics.density_relaxation": 0.0,
+             "bed.drag_cd": 0.0, "bed.wall_drag_cd": 0.0},
+    "verlet": {"time.integrator": "verlet"},
+}
+EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
+
+
+def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: int, start_run: str | None,
+               sets: dict) -> dict:
+    from sphysics_rough import checkpoint
+    from sphysics_rough.case import load_case
+
+    cfg = load_case(name, dim=dim, overrides={**VARIANTS[variant], **sets})
+    sim = sr.Simulation(cfg, threads=threads)
+    core = sim._core
+    if start_run is not None:
+        ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(start_run))
+        for key, data in ckpt["arrays"].items():
+            core.view(key)[...] = data
+        a = ckpt["attrs"]
+        core.set_clock(float(a["time"]), float(a["dt"]), float(a["dt_last"]), int(a["step"]))
+        if sim.probes is not None and ckpt.get("probes") is not None:
+            sim.probes.restore_state(ckpt["probes"], int(a["step"]))
+    warm = 20
+    core.advance(1e30, warm)   # warm-up: first list build, caches
+    if sim.probes is not None:
+        sim.probes.flush()
+    core.reset_phase_seconds()
+    t_sim0, s0 = sim.time, sim.step
+    t0 = time.perf_counter()
+    left = steps
+    failed = ""
+    while left > 0:   # in chunks, taking the probe samples as a run does
+        k = min(left, 200)
+        try:
+            core.advance(1e30, k)
+        except sr.SimulationError as exc:   # a variant unstable from this state: time what ran
+            failed = str(exc)[:60]
+            break
+        if sim.probes is not None:
+            sim.probes.flush()
+        left -= k
+    wall = time.perf_counter() - t0
+    nsteps = sim.step - s0
+    rate = sim.n_particles * nsteps / wall
+    evals = EVALUATIONS_PER_STEP[cfg.time.integrator]
+    phases = core.phase_seconds()
+    timed = sum(phases.values())
+    row = {"case": name, "dim": cfg.dim, "variant": variant, "threads": threads, "t_start": round(t_sim0, 3),
+           "particles": sim.n_particles, "h_over_dx": round(cfg.h / cfg.geometry.dx, 3), "steps": nsteps,
+           "steps_per_sim_s": round(nsteps / (sim.time - t_sim0)), "wall_s": round(wall, 2),
+           "M_particle_steps_per_s": round(rate / 1e6, 3),
+           "M_force_evals_per_s": round(evals * rate / 1e6, 3),
+           "untimed_pct": round(100 * (wall - timed) / wall, 1), "stopped": failed}
+    row.update({f"{k}_pct": round(100 * v / wall, 1) for k, v in phases.items()})
+    return row
+
+
+def main_case(args) -> None:
+    sets = {}
+    from sphysics_rough.case import _parse_value
+    for item in args.set:
+        key, _, value = item.partition("=")
+        sets[key] = _parse_value(value)
+    rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets)
+            for v in args.variants for th in args.threads]
+    df = pd.DataFrame(rows)
+    one = {(r.variant): r.M_particle_steps_per_s for r in df.itertuples() if r.threads == 1}
+    df["speedup_vs_1_thread"] = [round(r.M_particle_steps_per_s / one[r.variant], 2) if r.variant in one else None
+                                 for r in df.itertuples()]
+    if "default" in set(df.variant):
+        base = {r.threads: r.M_particle_steps_per_s for r in df.itertuples() if r.variant == "default"}
+        df["vs_default"] = [round(r.M_particle_steps_per_s / base[r.threads], 2) for r in df.itertuples()]
+    pd.set_option("display.width", 250)
+    pd.set_option("display.max_columns", 50)
+    phase_cols = [c for c in df.columns if c.endswith("_pct")]
+    print(df.drop(columns=phase_cols).to_string(index=False))
+    print("\nshare of the step loop's wall time per phase [%]:")
+    print(df[["variant", "threads"] + phase_cols].to_string(index=False))
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=None, help="a condition case (e.g. condition8): its own physics")
+    ap.add_argument("--dim", type=int, default=None, help="with --case: the case's 3d preset")
+    ap.add_argument("--from", default=None, metavar="RUN", help="with --case: start from RUN/checkpoint.h5")
+    ap.add_argument("--variants", nargs="+", default=["default", "bare"], choices=sorted(VARIANTS))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="with --case: an override")
+    ap.add_argument("--csv", default=None, help="with --case: also write the table to this CSV file")
     ap.add_argument("--steps", type=int, default=300, help="timed steps per configuration")
     ap.add_argument("--dx", type=float, nargs="+", default=[0.03, 0.015])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--no-slip", action="store_true", help="with the no-slip wall velocity pass")
     ap.add_argument("--start", type=float, default=0.0, help="simulated time before timing starts [s]")
     args = ap.parse_args()
+    if args.case is not None:
+        main_case(args)
+        return
     rows = [bench_one(dx, th, args.steps, args.no_slip, args.start) for dx in args.dx for th in args.threads]
     df = pd.DataFrame(rows)
     base = df[df.threads == 1].set_index("dx").particle_steps_per_s

@@ -80,6 +80,16 @@ class CoreSolver:
         _api().api_diagnostics(self._s, out)
         return dict(zip(DIAGNOSTIC_NAMES, out.tolist()))
 
+    def phase_seconds(self) -> dict[str, float]:
+        """Wall time per phase of the time step summed since set-up (sph_timers), in seconds."""
+        names = _api().api_phase_names()
+        if isinstance(names, bytes):
+            names = names.decode()
+        return dict(zip(names.strip().split(","), np.asarray(self._s.phase_seconds).tolist()))
+
+    def reset_phase_seconds(self) -> None:
+        self._s.phase_seconds[...] = 0.0
+
     # -- virtual instruments (sphysics_rough.probes) ---------------------------------------
     def probes_setup(self, velocity, wave, *, interval: float, start: float, diameter: float, height: float,
                      lowpass_hz: float, surface_threshold: float) -> None:

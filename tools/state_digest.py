@@ -1,0 +1,65 @@
+"""Digests of the particle state after a fixed number of steps, for showing that a refactor
+keeps results bitwise: run it on the code before and after and compare the two tables.
+
+usage: python tools/state_digest.py [--steps N] [--threads T] [--scenes NAME ...] [--csv FILE]
+
+Each scene is a case with overrides; the digest is the SHA-256 of the state arrays (positions,
+velocities, densities, in particle order) after N steps, beside the mean speed and density so
+that a difference can be judged by size.
+"""
+from __future__ import annotations
+
+import argparse
+import hashlib
+
+import numpy as np
+import pandas as pd
+
+import sphysics_rough as sr
+from sphysics_rough.case import load_case
+
+UPSTREAM_CHANNEL = {"physics.viscosity": "sps", "physics.pressure_gradient": "symmetric", "physics.shifting": 0.0,
+                    "physics.density_relaxation": 0.0, "physics.sps_form": "stress"}
+SCENES = {
+    "dambreak": ("dambreak", True, None, {}),
+    "dambreak3d": ("dambreak3d", True, None, {}),
+    "poiseuille": ("poiseuille", True, None, {}),
+    "still_water": ("still_water", True, None, {}),
+    "channel_standard_sps": ("condition8", True, None, UPSTREAM_CHANNEL),
+    "channel_modified_sps_no_shift": ("condition8", True, None, {"physics.shifting": 0.0}),
+    "condition8": ("condition8", False, None, {}),
+    "condition8_3d": ("condition8", False, 3, {}),
+}
+
+
+def digest(name: str, steps: int, threads: int) -> dict:
+    case, quick, dim, overrides = SCENES[name]
+    cfg = load_case(case, quick=quick, dim=dim, overrides=overrides or None)
+    sim = sr.Simulation(cfg, threads=threads)
+    sim._core.advance(1e30, steps)
+    st = sim.state()
+    h = hashlib.sha256()
+    for key in ("pos", "vel", "rho"):
+        h.update(np.ascontiguousarray(st[key]).tobytes())
+    fluid = st["kind"] == 0
+    return {"scene": name, "steps": sim.step, "time": sim.time, "sha256": h.hexdigest()[:16],
+            "mean_speed": float(np.sqrt((st["vel"][fluid] ** 2).sum(axis=1)).mean()),
+            "mean_rho": float(st["rho"][fluid].mean())}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
+    ap.add_argument("--csv", default=None)
+    args = ap.parse_args()
+    df = pd.DataFrame([digest(s, args.steps, args.threads) for s in args.scenes])
+    pd.set_option("display.width", 200)
+    print(df.to_string(index=False, float_format=lambda v: f"{v:.12g}"))
+    if args.csv:
+        df.to_csv(args.csv, index=False)
+
+
+if __name__ == "__main__":
+    main()
