@@ -25,6 +25,21 @@ foreach n : core_names
   core_src += files('fortran' / n)
 endforeach
 
+# The specialised loop routines (dimension x kernel x pair physics), generated from the axes in
+# fortran/specialisations.toml and the loop bodies: one submodule per parent module. The bodies
+# are inputs, so editing one regenerates and recompiles its routines.
+loop_bodies = files(
+  'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
+  'fortran/sph_list_build_body.inc', 'fortran/sph_kernel_shape_body.inc', 'fortran/sph_kernel_eval.inc',
+  'fortran/sph_neighbour_loop_begin.inc', 'fortran/sph_neighbour_loop_end.inc')
+specialised_src = custom_target('specialisations',
+  input: [files('fortran/specialisations.toml')] + loop_bodies,
+  output: ['sph_forces_specialised.f90', 'sph_boundaries_specialised.f90', 'sph_density_filter_specialised.f90',
+           'sph_neighbours_specialised.f90', 'sph_kernels_specialised.f90'],
+  depend_files: files('tools/gen_specialisations.py'),
+  command: [py, files('tools/gen_specialisations.py'), '@INPUT0@', '@OUTDIR@', '@OUTPUT@'])
+core_src += specialised_src
+
 fortran_flags = ['-fno-fast-math']
 core_lib = static_library('sphcore', core_src,
   dependencies: [omp_dep],

@@ -17,6 +17,17 @@ module sph_boundaries
   private
   public :: boundary_update_due, domain_wrap, boundary_wall_velocity
 
+  interface
+    !> The walls' ghost velocity, specialised per dimension and kernel (generated from
+    !> sph_wall_velocity_body.inc: sph_boundaries_specialised.f90); ierr = 1 where none is.
+    module subroutine wall_velocity_dispatch(p, g, ker, ierr)
+      type(particles_t), intent(inout) :: p
+      type(grid_t), intent(in) :: g
+      type(kernel_t), intent(in) :: ker
+      integer, intent(out) :: ierr
+    end subroutine wall_velocity_dispatch
+  end interface
+
 contains
 
   !> True when step number `step` (1-based, the step being taken) updates boundary densities.
@@ -63,13 +74,16 @@ contains
 
   !> vel_visc: fluid velocity for fluid particles; for walls the no-slip ghost velocity
   !> (no_slip = .true.) or zero (plain dynamic boundary).
-  subroutine boundary_wall_velocity(p, g, ker, no_slip)
+  !> ierr = 1: no routine is specialised for this dimension and kernel.
+  subroutine boundary_wall_velocity(p, g, ker, no_slip, ierr)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     logical, intent(in) :: no_slip
+    integer, intent(out) :: ierr
     integer :: i
 
+    ierr = 0
     if (.not. no_slip) then
       do i = 1, p%n
         if (p%kind(i) == kind_fluid) then
@@ -80,34 +94,7 @@ contains
       end do
       return
     end if
-    if (p%dim == 2 .and. ker%kind == kernel_cubic) &
-      call wall_velocity_2d_cubic(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
-    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
-      call wall_velocity_2d_wendland(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
-    if (p%dim == 3 .and. ker%kind == kernel_cubic) &
-      call wall_velocity_3d_cubic(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
-    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
-      call wall_velocity_3d_wendland(p%n, p%pos, p%vel, p%kind, g, ker, p%vel_visc)
+    call wall_velocity_dispatch(p, g, ker, ierr)
   end subroutine boundary_wall_velocity
-
-  subroutine wall_velocity_2d_cubic(n, pos, vel, kind, g, ker, vel_visc)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
-    include 'sph_wall_velocity_body.inc'
-  end subroutine wall_velocity_2d_cubic
-
-  subroutine wall_velocity_2d_wendland(n, pos, vel, kind, g, ker, vel_visc)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
-    include 'sph_wall_velocity_body.inc'
-  end subroutine wall_velocity_2d_wendland
-
-  subroutine wall_velocity_3d_cubic(n, pos, vel, kind, g, ker, vel_visc)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
-    include 'sph_wall_velocity_body.inc'
-  end subroutine wall_velocity_3d_cubic
-
-  subroutine wall_velocity_3d_wendland(n, pos, vel, kind, g, ker, vel_visc)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
-    include 'sph_wall_velocity_body.inc'
-  end subroutine wall_velocity_3d_wendland
 
 end module sph_boundaries

@@ -2,7 +2,7 @@
 !>   <f>_i = sum_j V_j W_ij f_j / sum_j V_j W_ij  (self included, fluid only, V = m / rho).
 !> The Shepard filter (zeroth order), applied every N steps, is the average of the density:
 !>   rho_i <- sum_j m_j W_ij / sum_j (m_j / rho_j) W_ij.
-!> Specialised per dimension and kernel like sph_forces.
+!> Specialised per dimension and kernel like sph_forces (fortran/specialisations.toml).
 module sph_density_filter
   use sph_kinds, only: wp, max_dim
   use sph_options, only: kernel_cubic, kernel_wendland
@@ -13,50 +13,41 @@ module sph_density_filter
   private
   public :: shepard_filter, kernel_average
 
+  interface
+    !> The kernel average, specialised per dimension and kernel (generated from
+    !> sph_kernel_average_body.inc: sph_density_filter_specialised.f90); ierr = 1 where none is.
+    module subroutine kernel_average_dispatch(p, g, ker, field, out, ierr)
+      type(particles_t), intent(in) :: p
+      type(grid_t), intent(in) :: g
+      type(kernel_t), intent(in) :: ker
+      real(wp), intent(in) :: field(:)
+      real(wp), intent(out) :: out(:)
+      integer, intent(out) :: ierr
+    end subroutine kernel_average_dispatch
+  end interface
+
 contains
 
   !> Replaces the density of every fluid particle by its Shepard interpolation.
-  subroutine shepard_filter(p, g, ker)
+  subroutine shepard_filter(p, g, ker, ierr)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
-    call kernel_average(p, g, ker, p%rho(1:p%n), p%rwork(1:p%n))
-    p%rho(1:p%n) = p%rwork(1:p%n)
+    integer, intent(out) :: ierr
+    call kernel_average(p, g, ker, p%rho(1:p%n), p%rwork(1:p%n), ierr)
+    if (ierr == 0) p%rho(1:p%n) = p%rwork(1:p%n)
   end subroutine shepard_filter
 
-  !> Kernel (Shepard) average of a fluid field over the neighbour list.
-  subroutine kernel_average(p, g, ker, field, out)
+  !> Kernel (Shepard) average of a fluid field over the neighbour list; ierr = 1: no routine is
+  !> specialised for this dimension and kernel.
+  subroutine kernel_average(p, g, ker, field, out, ierr)
     type(particles_t), intent(in) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: field(:)
     real(wp), intent(out) :: out(:)
-    if (p%dim == 2 .and. ker%kind == kernel_cubic) call average_2d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 2 .and. ker%kind == kernel_wendland) &
-      call average_2d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 3 .and. ker%kind == kernel_cubic) call average_3d_cubic(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
-    if (p%dim == 3 .and. ker%kind == kernel_wendland) &
-      call average_3d_wendland(p%n, p%pos, p%rho, p%mass, field, p%kind, g, ker, out)
+    integer, intent(out) :: ierr
+    call kernel_average_dispatch(p, g, ker, field, out, ierr)
   end subroutine kernel_average
-
-  subroutine average_2d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic
-    include 'sph_kernel_average_body.inc'
-  end subroutine average_2d_cubic
-
-  subroutine average_2d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland
-    include 'sph_kernel_average_body.inc'
-  end subroutine average_2d_wendland
-
-  subroutine average_3d_cubic(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic
-    include 'sph_kernel_average_body.inc'
-  end subroutine average_3d_cubic
-
-  subroutine average_3d_wendland(n, pos, rho, mass, field, kind, g, ker, out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland
-    include 'sph_kernel_average_body.inc'
-  end subroutine average_3d_wendland
 
 end module sph_density_filter

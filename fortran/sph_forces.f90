@@ -4,8 +4,9 @@
 !> velocity gradient it needs, the XSPH correction and the pair term of the time-step limit.
 !>
 !> The option choice (dimension, kernel, viscosity) is made once in forces_compute, which
-!> calls a routine specialised at compile time: the shared body sph_rates_body.inc sees
-!> ndim, kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
+!> calls a routine specialised at build time (tools/gen_specialisations.py writes them from the
+!> body sph_rates_body.inc and the axes in fortran/specialisations.toml): the body sees ndim,
+!> kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
 module sph_forces
   use sph_kinds, only: wp, max_dim
   use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
@@ -15,7 +16,9 @@ module sph_forces
   use sph_shifting, only: shift_params_t
   implicit none
   private
-  public :: pair_params_t, forces_compute, tensile_r, seam_pair_kept
+  ! kgc_det and kgc_solve are public because the generated pair loops (a submodule) call them:
+  ! gfortran drops private procedures that the module itself does not call
+  public :: pair_params_t, forces_compute, tensile_r, seam_pair_kept, kgc_det, kgc_solve
 
   !> Scalars of the pair terms.
   type pair_params_t
@@ -43,6 +46,19 @@ module sph_forces
     !> particle shifting sums (sph_shifting), on the first evaluation of a step
     type(shift_params_t) :: shift
   end type pair_params_t
+
+  interface
+    !> The pair loop specialised for p%dim, ker%kind and visc (generated from sph_rates_body.inc:
+    !> sph_forces_specialised.f90, fortran/specialisations.toml); ierr = 1 where none is.
+    module subroutine rates_dispatch(p, g, ker, prm, visc, ierr)
+      type(particles_t), intent(inout) :: p
+      type(grid_t), intent(in) :: g
+      type(kernel_t), intent(in) :: ker
+      type(pair_params_t), intent(in) :: prm
+      integer, intent(in) :: visc
+      integer, intent(out) :: ierr
+    end subroutine rates_dispatch
+  end interface
 
 contains
 
@@ -107,174 +123,22 @@ contains
   !> acc (without body force), drho, xsph and visc_rate of every particle; with the options that
   !> ask for them, the velocity gradient (SPS), the kernel average of rwork(1:n) (the strain rate
   !> of the previous evaluation) into rwork(n+1:2n), and the shifting sums into p%shift.
-  subroutine forces_compute(p, g, ker, prm, visc)
+  !> ierr = 1: no pair loop is specialised for this dimension, kernel and viscosity.
+  subroutine forces_compute(p, g, ker, prm, visc, ierr)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     type(pair_params_t), intent(in) :: prm
     integer, intent(in) :: visc
-    integer :: ndim
-
-    ndim = p%dim
-    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
-      call rates_2d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
-      call rates_2d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
-      call rates_2d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
-      call rates_2d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
-      call rates_2d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
-      call rates_2d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
-      call rates_2d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 2 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
-      call rates_2d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_artificial) &
-      call rates_3d_cubic_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_laminar) &
-      call rates_3d_cubic_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps) &
-      call rates_3d_cubic_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_cubic .and. visc == visc_sps_modified) &
-      call rates_3d_cubic_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_artificial) &
-      call rates_3d_wendland_artificial(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_laminar) &
-      call rates_3d_wendland_laminar(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps) &
-      call rates_3d_wendland_sps(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
-    if (ndim == 3 .and. ker%kind == kernel_wendland .and. visc == visc_sps_modified) &
-      call rates_3d_wendland_sps_modified(p%n, p%pos, p%vel, p%vel_visc, p%rho, p%mass, p%p_over_rho2, &
-        p%sound, p%kind, g, ker, prm, p%sps_tau, p%nu_t, p%acc, p%drho, p%xsph, p%visc_rate, p%vel_grad, &
-        p%rwork(1:p%n), p%rwork(p%n + 1:2 * p%n), p%shift)
+    integer, intent(out) :: ierr
+    integer :: i
+    ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair
+    !$omp parallel do default(none) shared(p) private(i)
+    do i = 1, p%n
+      p%rwork(2 * p%n + i) = p%mass(i) / p%rho(i)
+    end do
+    !$omp end parallel do
+    call rates_dispatch(p, g, ker, prm, visc, ierr)
   end subroutine forces_compute
 
-  subroutine rates_2d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_artificial
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_cubic_artificial
-
-  subroutine rates_2d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_laminar
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_cubic_laminar
-
-  subroutine rates_2d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_cubic_sps
-
-  subroutine rates_2d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_cubic_sps_modified
-
-  subroutine rates_2d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_artificial
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_wendland_artificial
-
-  subroutine rates_2d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_laminar
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_wendland_laminar
-
-  subroutine rates_2d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_wendland_sps
-
-  subroutine rates_2d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 2, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
-    include 'sph_rates_body.inc'
-  end subroutine rates_2d_wendland_sps_modified
-
-  subroutine rates_3d_cubic_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_artificial
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_cubic_artificial
-
-  subroutine rates_3d_cubic_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_laminar
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_cubic_laminar
-
-  subroutine rates_3d_cubic_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_cubic_sps
-
-  subroutine rates_3d_cubic_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_cubic, visc_kind = visc_sps_modified
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_cubic_sps_modified
-
-  subroutine rates_3d_wendland_artificial(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_artificial
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_wendland_artificial
-
-  subroutine rates_3d_wendland_laminar(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_laminar
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_wendland_laminar
-
-  subroutine rates_3d_wendland_sps(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_wendland_sps
-
-  subroutine rates_3d_wendland_sps_modified(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, &
-                                  sps_tau, nu_t, acc, drho, xsph, visc_rate, vel_grad, strain, strain_avg, shift_out)
-    integer, parameter :: ndim = 3, kernel_kind = kernel_wendland, visc_kind = visc_sps_modified
-    include 'sph_rates_body.inc'
-  end subroutine rates_3d_wendland_sps_modified
 end module sph_forces

@@ -7,6 +7,7 @@
 module sph_kernels
   use sph_kinds, only: wp, pi, errmsg_len
   use sph_options, only: kernel_cubic, kernel_wendland
+  use, intrinsic :: ieee_arithmetic, only: ieee_value, ieee_quiet_nan
   implicit none
   private
   public :: kernel_t, kernel_init, kernel_eval
@@ -23,6 +24,16 @@ module sph_kernels
     real(wp) :: w0 = 0.0_wp         !< W(0), the self contribution
   end type kernel_t
 
+  interface
+    !> W and F = (1/r) dW/dr at q = r/h < 2 for the kernel ker%kind (specialised per kernel:
+    !> the generated sph_kernels_specialised.f90, from sph_kernel_shape_body.inc).
+    pure module subroutine kernel_shape(ker, q, w, f)
+      type(kernel_t), intent(in) :: ker
+      real(wp), intent(in) :: q
+      real(wp), intent(out) :: w, f
+    end subroutine kernel_shape
+  end interface
+
 contains
 
   !> Sets the constants of kernel `kind` in `dim` dimensions for smoothing length h.
@@ -35,8 +46,7 @@ contains
     logical, intent(in), optional :: upstream_constants
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
-    real(wp) :: w, f, q, kq_t, kq_t3
-    integer :: kernel_kind
+    real(wp) :: w, f
 
     ierr = 0
     errmsg = ''
@@ -78,9 +88,7 @@ contains
         ker%a_f = 2.7852_wp / (5.0_wp * h**4)   ! f = -5 a_f t^3 = -2.7852/h^4 t^3
       end if
     end if
-    kernel_kind = kind
-    q = 0.0_wp
-    include 'sph_kernel_eval.inc'
+    call kernel_shape(ker, 0.0_wp, w, f)
     ker%w0 = w
   end subroutine kernel_init
 
@@ -89,8 +97,7 @@ contains
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: r
     real(wp), intent(out) :: w, f
-    real(wp) :: q, kq_t, kq_t3
-    integer :: kernel_kind
+    real(wp) :: q
 
     q = r * ker%inv_h
     if (q >= 2.0_wp) then
@@ -98,8 +105,7 @@ contains
       f = 0.0_wp
       return
     end if
-    kernel_kind = ker%kind
-    include 'sph_kernel_eval.inc'
+    call kernel_shape(ker, q, w, f)
   end subroutine kernel_eval
 
 end module sph_kernels

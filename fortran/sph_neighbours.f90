@@ -53,6 +53,7 @@ module sph_neighbours
     real(wp) :: seam_width = 0.0_wp         !< particles this close to a periodic seam use the minimum image
     integer :: max_nb = 0                   !< list slots per particle
     logical :: list_valid = .false.         !< false until the first build
+    logical :: build_failed = .false.       !< no list build is specialised for this dimension
     integer, allocatable :: nnb(:)          !< (n) list length of each particle
     integer :: sym_axis = 0                 !< axis of the symmetry plane (0: none)
     real(wp) :: sym_coord = 0.0_wp          !< its position (domain_max on that axis)
@@ -60,6 +61,16 @@ module sph_neighbours
     integer, allocatable :: nbr(:,:)        !< (max_nb, n) neighbours of each particle (sorted indices)
     real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
   end type grid_t
+
+  interface
+    !> The list build, specialised per dimension (generated from sph_list_build_body.inc:
+    !> sph_neighbours_specialised.f90); ierr = 1 where none is.
+    module subroutine list_build_dispatch(p, g, most, ierr)
+      type(particles_t), intent(in) :: p
+      type(grid_t), intent(inout) :: g
+      integer, intent(out) :: most, ierr
+    end subroutine list_build_dispatch
+  end interface
 
 contains
 
@@ -194,12 +205,15 @@ contains
   subroutine build_list(g, p)
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
-    integer :: most
+    integer :: most, ierr
     do
-      if (p%dim == 2) then
-        call build_list_2d(p%n, p%pos, p%kind, g, most)
-      else
-        call build_list_3d(p%n, p%pos, p%kind, g, most)
+      call list_build_dispatch(p, g, most, ierr)
+      if (ierr /= 0) then
+        ! no list build for this dimension: an empty list, reported by the solver's check
+        g%nnb = 0
+        g%nnb_m = 0
+        g%build_failed = .true.
+        return
       end if
       if (most <= g%max_nb) exit
       ! some particle had more neighbours than slots: grow with a margin and sweep again
@@ -209,16 +223,6 @@ contains
     end do
     g%pos_build(:, 1:p%n) = p%pos(:, 1:p%n)
   end subroutine build_list
-
-  subroutine build_list_2d(n, pos, kind, g, most)
-    integer, parameter :: ndim = 2
-    include 'sph_list_build_body.inc'
-  end subroutine build_list_2d
-
-  subroutine build_list_3d(n, pos, kind, g, most)
-    integer, parameter :: ndim = 3
-    include 'sph_list_build_body.inc'
-  end subroutine build_list_3d
 
   !> Integer cell coordinates (0-based, clamped to the grid) of position x.
   pure subroutine grid_cell_coords(g, x, ic)

@@ -1,9 +1,12 @@
-! Body of one specialised rates routine (sph_forces). The including routine declares the
-! compile-time constants ndim, kernel_kind and visc_kind; everything else is here.
+! Body of one specialised rates routine (sph_forces; the routines are generated from it by
+! tools/gen_specialisations.py). The generated routine declares the compile-time constants
+! ndim, kernel_kind and visc_kind; everything else is here.
 ! Gather form: particle i sums over its listed neighbours j (sph_neighbours) and writes
 ! only its own entries. Boundary i lists fluid j only.
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), vel_visc(ndim, n), rho(n), mass(n), p_over_rho2(n), sound(n)
+! particle volumes m / rho
+real(wp), intent(in) :: vol(n)
 integer, intent(in) :: kind(n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
@@ -49,7 +52,7 @@ diff_form = prm%pressure_form == 1
 do_avg = prm%strain_average
 do_shift = prm%shift%active
 !$omp parallel do default(none) schedule(static) &
-!$omp   shared(n, pos, vel, vel_visc, rho, mass, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
+!$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
 !$omp          do_avg, do_shift) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
@@ -75,7 +78,7 @@ do i = 1, n
   end if
   if (do_avg) then
     ! the particle itself is part of the kernel average
-    vol_j = mass(i) / rho_i * ker%w0
+    vol_j = vol(i) * ker%w0
     num_s = vol_j * strain(i)
     den_s = vol_j
   end if
@@ -174,7 +177,7 @@ do i = 1, n
           end do
           t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv - mass(j) * stress
           ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
-          vj = mass(j) / rho(j)
+          vj = vol(j)
           do b = 1, ndim
             do a = 1, ndim
               t_grad(a + ndim * (b - 1), k) = -vj * dvv(a) * gradw(b)
@@ -205,7 +208,7 @@ do i = 1, n
           if (kind(j) /= kind_fluid) cycle
           drho_h = prm%rho0_g_over_c2 * drl(ndim, k)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
           ddt = prm%delta_h_c0 * 2.0_wp * (rho(j) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
-                / (r2l(k) + prm%eta2) * (mass(j) / rho(j))
+                / (r2l(k) + prm%eta2) * vol(j)
           t_drho(k) = t_drho(k) + ddt
         end do
       end if
@@ -229,7 +232,7 @@ do i = 1, n
         ps_img = 0.0_wp
         do k = 1, m
           j = jl(k)
-          vol_j = mass(j) / rho(j)
+          vol_j = vol(j)
           pdiff = vol_j * (p_over_rho2(j) * rho(j) * rho(j) - pr_i * rho_i * rho_i)
           pg_img = pg_img + (pdiff * t_f(k)) * drl(:, k)
           ps_img = ps_img + (mass(j) * (pr_i + p_over_rho2(j)) * t_f(k)) * drl(:, k)
@@ -248,7 +251,7 @@ do i = 1, n
         do k = 1, m
           j = jl(k)
           if (kind(j) /= kind_fluid) cycle
-          vol_j = mass(j) / rho(j) * t_w(k)
+          vol_j = vol(j) * t_w(k)
           num_s = num_s + vol_j * strain(j)
           den_s = den_s + vol_j
         end do
@@ -260,7 +263,7 @@ do i = 1, n
         ! first-order corrections; a mirror image's vectors are reflected back (sgn)
         do k = 1, m
           j = jl(k)
-          vol_j = mass(j) / rho(j)
+          vol_j = vol(j)
           gradw = sgn * (t_f(k) * drl(:, k))
           clump = 1.0_wp + 0.2_wp * (t_w(k) * prm%shift%inv_w_dx)**4
           grad_c = grad_c + (vol_j * clump) * gradw

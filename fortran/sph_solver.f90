@@ -166,24 +166,31 @@ contains
     if (s%ready /= 1) then
       ierr = 1; errmsg = 'the solver is not set up: call setup after setting options and particles'; return
     end if
-    call solver_stage(s, first=.false.)
+    call solver_stage(s, .false., ierr, errmsg)
   end subroutine solver_evaluate_rates
 
   !> One force evaluation: wrap, neighbour list (rebuilt only when stale), the walls' no-slip
   !> velocity, the pair loop, body force and drag, the SPS stress for the next evaluation. On the
   !> first evaluation of a step the pair loop also takes the shifting sums (applied by
   !> solver_step); with the modified SPS it averages the strain rate of the previous evaluation.
-  subroutine solver_stage(s, first)
+  subroutine solver_stage(s, first, ierr, errmsg)
     type(solver_t), intent(inout) :: s
     logical, intent(in) :: first   !< the first evaluation of a time step (shifting happens there)
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
     integer :: visc
     real(wp) :: t
+    ierr = 0
+    errmsg = ''
     t = wall_seconds()
     call wrap_domain(s)
     call lap(s, phase_checks, t)
     call grid_update(s%grid, s%particles)
     call lap(s, phase_neighbours, t)
-    call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1)
+    call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1, ierr)
+    if (ierr /= 0) then
+      call no_specialisation('wall velocity', errmsg); return
+    end if
     call lap(s, phase_wall_velocity, t)
     visc = s%opt%viscosity
     ! the modified SPS averages the strain rate of the previous evaluation in the pair loop
@@ -196,7 +203,10 @@ contains
     if (s%opt%pressure_split == 1) call pressure_split_pair_pressure(s%particles, s%opt%rho0, &
       s%opt%gravity(s%opt%dim), s%opt%pressure_split_level)
     call lap(s, phase_sps, t)
-    call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc)
+    call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc, ierr)
+    if (ierr /= 0) then
+      call no_specialisation('pair loop', errmsg); return
+    end if
     call lap(s, phase_pair_forces, t)
     call add_body_force(s%particles, s%opt%gravity)
     if (s%opt%pressure_split == 1) call pressure_split_body_force(s%particles, s%opt%rho0, &
@@ -207,6 +217,14 @@ contains
     if (visc >= visc_sps) call sps_update(s%particles, s%opt)
     call lap(s, phase_sps, t)
   end subroutine solver_stage
+
+  !> The message of a dispatcher that found no specialised routine (fortran/specialisations.toml).
+  subroutine no_specialisation(what, errmsg)
+    character(len=*), intent(in) :: what
+    character(len=errmsg_len), intent(out) :: errmsg
+    errmsg = 'no ' // what // ' is built for this combination of dim, kernel and viscosity: ' // &
+      'add it to fortran/specialisations.toml'
+  end subroutine no_specialisation
 
   !> Moves the particles by the shift that the first evaluation of the step computed (if any):
   !> the step then starts from the shifted state.
@@ -276,9 +294,11 @@ contains
     if (s%opt%viscosity >= visc_laminar) nu_dt = s%opt%nu0 + maxval(s%particles%nu_t)
 
     if (s%opt%integrator == integrator_verlet) then
-      call verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next)
+      call verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next, ierr, errmsg)
+      if (ierr /= 0) return
     else
-      call solver_stage(s, first=.true.)
+      call solver_stage(s, .true., ierr, errmsg)
+      if (ierr /= 0) return
       call apply_shift(s)
       t = wall_seconds()
       dt_next = huge(1.0_wp)
@@ -288,7 +308,8 @@ contains
       call eos_update(s%eos, s%particles)
       call lap(s, phase_integrate, t)
 
-      call solver_stage(s, first=.false.)
+      call solver_stage(s, .false., ierr, errmsg)
+      if (ierr /= 0) return
       t = wall_seconds()
       if (s%opt%integrator == integrator_symplectic) then
         call integrator_symplectic_final(s%particles, dt, bnd, rho_floor)
@@ -323,7 +344,12 @@ contains
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then
       call grid_update(s%grid, s%particles)
       call lap(s, phase_neighbours, t)
-      if (every_nth(s%step, s%opt%shepard_interval)) call shepard_filter(s%particles, s%grid, s%kernel)
+      if (every_nth(s%step, s%opt%shepard_interval)) then
+        call shepard_filter(s%particles, s%grid, s%kernel, ierr)
+        if (ierr /= 0) then
+          call no_specialisation('kernel average', errmsg); return
+        end if
+      end if
       if (every_nth(s%step, s%opt%mls_interval)) call mls_filter(s%particles, s%grid, s%kernel)
       call eos_update(s%eos, s%particles)
       call lap(s, phase_density_filter, t)
@@ -344,16 +370,19 @@ contains
   !> verlet_first_euler = 0: upstream starts with v^-1 = v^0, i.e. twice the acceleration).
   !> The previous state lives in vel_start/rho_start (Verlet needs no start-of-step copy).
   !> With variable dt the new step is used at once, as upstream.
-  subroutine verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next)
+  subroutine verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next, ierr, errmsg)
     type(solver_t), intent(inout) :: s
     real(wp), intent(inout) :: dt
     logical, intent(in) :: bnd
     real(wp), intent(in) :: rho_floor, nu_dt
     real(wp), intent(out) :: dt_next
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
     logical :: euler
     real(wp) :: t
     if (s%step == 0) call integrator_save_start(s%particles)
-    call solver_stage(s, first=.true.)
+    call solver_stage(s, .true., ierr, errmsg)
+    if (ierr /= 0) return
     call apply_shift(s)
     t = wall_seconds()
     dt_next = dt
@@ -426,6 +455,11 @@ contains
         end do
       end do
       !$omp end parallel do
+      if (s%grid%build_failed) then
+        ierr = 1
+        call no_specialisation('neighbour-list build', errmsg)
+        return
+      end if
       if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) call name_the_failure()
       if (ierr /= 0) return
       if (opt%variable_dt == 1 .and. s%dt < opt%dt_min) then

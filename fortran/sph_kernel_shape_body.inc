@@ -1,0 +1,7 @@
+! Body of the reference kernel evaluation (sph_kernels), specialised per kernel_kind: W and
+! F = (1/r) dW/dr at q = r/h inside the support.
+type(kernel_t), intent(in) :: ker
+real(wp), intent(in) :: q
+real(wp), intent(out) :: w, f
+real(wp) :: kq_t, kq_t3
+include 'sph_kernel_eval.inc'
