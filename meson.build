@@ -31,7 +31,7 @@ endforeach
 loop_bodies = files(
   'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
   'fortran/sph_list_build_body.inc', 'fortran/sph_kernel_shape_body.inc', 'fortran/sph_kernel_eval.inc',
-  'fortran/sph_neighbour_loop_begin.inc', 'fortran/sph_neighbour_loop_end.inc')
+  'fortran/sph_neighbour_loop_begin.inc', 'fortran/sph_neighbour_loop_end.inc', 'fortran/sph_pair_walk.inc')
 specialised_src = custom_target('specialisations',
   input: [files('fortran/specialisations.toml')] + loop_bodies,
   output: ['sph_forces_specialised.f90', 'sph_boundaries_specialised.f90', 'sph_density_filter_specialised.f90',
@@ -41,6 +41,11 @@ specialised_src = custom_target('specialisations',
 core_src += specialised_src
 
 fortran_flags = ['-fno-fast-math']
+if get_option('native')
+  # wider vectors for the pair loops; no contraction into FMA, so every result stays bitwise the
+  # one of the portable build (tools/state_digest.py)
+  fortran_flags += ['-march=native', '-ffp-contract=off']
+endif
 core_lib = static_library('sphcore', core_src,
   dependencies: [omp_dep],
   fortran_args: fortran_flags,

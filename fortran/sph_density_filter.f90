@@ -8,7 +8,7 @@ module sph_density_filter
   use sph_options, only: kernel_cubic, kernel_wendland
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
   implicit none
   private
   public :: shepard_filter, kernel_average

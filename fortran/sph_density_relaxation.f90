@@ -65,7 +65,7 @@ contains
     rate = min(dt / tau, 1.0_wp)
     w0 = ker%w0
     ! new densities into rwork first: every particle sees the same configuration
-    !$omp parallel do default(none) schedule(static) &
+    !$omp parallel do default(none) schedule(static, 32) &
     !$omp   shared(p, g, ker, d, period, inv_period, rate, s0, w0) &
     !$omp   private(i, j, k, image, k_lo, k_hi, xi, dr, sgn, cen, r2, w, f, rho_sum, w_sum, offset, weight, seam_i)
     do i = 1, p%n

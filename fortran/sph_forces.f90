@@ -12,16 +12,23 @@ module sph_forces
   use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t
-  use sph_neighbours, only: grid_t, grid_near_seam
+  use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
   use sph_shifting, only: shift_params_t
   implicit none
   private
   ! kgc_det and kgc_solve are public because the generated pair loops (a submodule) call them:
   ! gfortran drops private procedures that the module itself does not call
-  public :: pair_params_t, forces_compute, tensile_r, seam_pair_kept, kgc_det, kgc_solve
+  public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of
+  public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy
+
+  !> The pair terms of the momentum equation, an axis of the specialisations
+  !> (fortran/specialisations.toml): artificial viscosity, laminar viscosity, laminar + SPS stress,
+  !> laminar + SPS in eddy-viscosity form (eddy viscosity in the pair term, isotropic stress).
+  integer, parameter :: pair_artificial = 1, pair_laminar = 2, pair_sps_stress = 3, pair_sps_eddy = 4
 
   !> Scalars of the pair terms.
   type pair_params_t
+    integer :: pair_kind = pair_artificial  !< which pair terms (pair_kind_of)
     real(wp) :: eta2 = 0.0_wp    !< (0.1 h)^2, keeps 1/(r^2 + eta^2) finite
     real(wp) :: alpha = 0.0_wp   !< artificial viscosity coefficient
     real(wp) :: nu0 = 0.0_wp     !< laminar kinematic viscosity
@@ -31,12 +38,6 @@ module sph_forces
     !> tensile correction (Monaghan 2000): + (R_i + R_j) (W / W(dp))^4 in the pressure term
     logical :: tensile = .false.
     real(wp) :: inv_w_dp = 0.0_wp         !< 1 / W(dp)
-    !> upstream's x-periodic seam (quirk 23): a pair across the seam counts only between
-    !> upstream's first and last cell columns, x0 + [0, 2h) and [x0 + (ncol-1) 2h, ...)
-    logical :: seam_upstream = .false.
-    real(wp) :: seam_x0 = 0.0_wp          !< upstream grid origin: min particle x - 0.1 h
-    real(wp) :: seam_inv_cell = 0.0_wp    !< 1 / (2h)
-    integer :: seam_ncol = 0              !< upstream's number of columns (the last absorbs the rest)
     integer :: pressure_form = 0 !< 0: symmetric (conservative); 1: pair difference with gradient correction
     !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
     !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
@@ -48,19 +49,32 @@ module sph_forces
   end type pair_params_t
 
   interface
-    !> The pair loop specialised for p%dim, ker%kind and visc (generated from sph_rates_body.inc:
+    !> The pair loop specialised for p%dim, ker%kind and prm%pair_kind (generated from sph_rates_body.inc:
     !> sph_forces_specialised.f90, fortran/specialisations.toml); ierr = 1 where none is.
-    module subroutine rates_dispatch(p, g, ker, prm, visc, ierr)
+    module subroutine rates_dispatch(p, g, ker, prm, ierr)
       type(particles_t), intent(inout) :: p
       type(grid_t), intent(in) :: g
       type(kernel_t), intent(in) :: ker
       type(pair_params_t), intent(in) :: prm
-      integer, intent(in) :: visc
       integer, intent(out) :: ierr
     end subroutine rates_dispatch
   end interface
 
 contains
+
+  !> The pair terms of viscosity option `visc` (sph_options) with SPS form `sps_form`
+  !> (0: stress, 1: eddy viscosity).
+  pure integer function pair_kind_of(visc, sps_form) result(kind)
+    integer, intent(in) :: visc, sps_form
+    select case (visc)
+    case (visc_artificial)
+      kind = pair_artificial
+    case (visc_laminar)
+      kind = pair_laminar
+    case default
+      kind = merge(pair_sps_eddy, pair_sps_stress, sps_form == 1)
+    end select
+  end function pair_kind_of
 
   !> Monaghan (2000) tensile coefficient from P/rho^2 as upstream: 0.01 P/rho^2 for P > 0,
   !> 0.2 |P|/rho^2 otherwise.
@@ -69,16 +83,6 @@ contains
     tensile_r = merge(0.01_wp * p_over_rho2, -0.2_wp * p_over_rho2, p_over_rho2 > 0.0_wp)
   end function tensile_r
 
-  !> Upstream's seam sweep: a pair whose minimum image crosses the x seam is evaluated
-  !> only when one particle is in upstream's last cell column and the other in its first.
-  pure logical function seam_pair_kept(prm, xa, xb)
-    type(pair_params_t), intent(in) :: prm
-    real(wp), intent(in) :: xa, xb
-    integer :: ca, cb
-    ca = min(prm%seam_ncol, int((xa - prm%seam_x0) * prm%seam_inv_cell) + 1)
-    cb = min(prm%seam_ncol, int((xb - prm%seam_x0) * prm%seam_inv_cell) + 1)
-    seam_pair_kept = (ca == 1 .and. cb == prm%seam_ncol) .or. (cb == 1 .and. ca == prm%seam_ncol)
-  end function seam_pair_kept
   !> x = M^-1 s for the gradient-correction matrix M of one particle (ndim x ndim, column
   !> major). Where M is near singular (a particle with few neighbours) s is returned as it is.
   pure function kgc_det(ndim, m) result(det)
@@ -124,12 +128,11 @@ contains
   !> ask for them, the velocity gradient (SPS), the kernel average of rwork(1:n) (the strain rate
   !> of the previous evaluation) into rwork(n+1:2n), and the shifting sums into p%shift.
   !> ierr = 1: no pair loop is specialised for this dimension, kernel and viscosity.
-  subroutine forces_compute(p, g, ker, prm, visc, ierr)
+  subroutine forces_compute(p, g, ker, prm, ierr)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     type(pair_params_t), intent(in) :: prm
-    integer, intent(in) :: visc
     integer, intent(out) :: ierr
     integer :: i
     ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair
@@ -138,7 +141,7 @@ contains
       p%rwork(2 * p%n + i) = p%mass(i) / p%rho(i)
     end do
     !$omp end parallel do
-    call rates_dispatch(p, g, ker, prm, visc, ierr)
+    call rates_dispatch(p, g, ker, prm, ierr)
   end subroutine forces_compute
 
 end module sph_forces

@@ -22,7 +22,7 @@ most = 0
 sa = g%sym_axis
 sc = g%sym_coord
 reach = sqrt(cut2)
-!$omp parallel do default(none) schedule(static) shared(n, pos, kind, g, nb, cut2, slots, sa, sc, reach) &
+!$omp parallel do default(none) schedule(static, 32) shared(n, pos, kind, g, nb, cut2, slots, sa, sc, reach) &
 !$omp   private(i, j, cell, o2, o3, seg, nseg, seg_lo, seg_hi, seg_shift, ic, jc, xi, dr, shift, r2, cnt, fluid_i) &
 !$omp   private(cnt_normal, mirror) &
 !$omp   reduction(max: most)

@@ -28,7 +28,7 @@ contains
 
     nd = p%dim
     ! no internal procedures here: inside a parallel region they would see the shared copies
-    !$omp parallel do default(none) schedule(static) shared(p, g, ker, nd) &
+    !$omp parallel do default(none) schedule(static, 32) shared(p, g, ker, nd) &
     !$omp   private(i, j, k, image, k_lo, k_hi, a, b, pass, xi, dr, sgn, r2, w, f, vw, beta, amat, pv, num, &
     !$omp           seam_i, singular)
     do i = 1, p%n

@@ -13,6 +13,10 @@
 !> Pair loops apply the minimum image themselves near a periodic seam (grid_near_seam),
 !> so wrapping particles between rebuilds needs no rebuild.
 !>
+!> The loop bodies walk the list through one snippet, sph_pair_walk.inc (inlined into the
+!> generated specialisations): images, the minimum image, upstream's seam rule and the support
+!> cut are applied there and nowhere else.
+!>
 !> A symmetry (free-slip) plane is treated by mirror images: for a particle i near the plane,
 !> the list also holds the j whose mirror image lies within 2h + skin of i (i itself included),
 !> stored after its normal entries (nnb_m(i) of them). Pair loops evaluate these with i
@@ -24,7 +28,7 @@ module sph_neighbours
   use sph_particles, only: particles_t, particles_permute, kind_fluid
   implicit none
   private
-  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image
+  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image, grid_seam_pair_kept
   public :: grid_restore_list
 
   !> Skin of the Verlet list as a fraction of the support 2h: 10 % gives ~21 % (2D) extra
@@ -60,6 +64,12 @@ module sph_neighbours
     integer, allocatable :: nnb_m(:)        !< (n) mirror entries, stored after the nnb(i) normal ones
     integer, allocatable :: nbr(:,:)        !< (max_nb, n) neighbours of each particle (sorted indices)
     real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
+    !> upstream's x-periodic seam (quirk 23): a pair across the seam counts only between
+    !> upstream's first and last cell columns, x0 + [0, 2h) and [x0 + (ncol-1) 2h, ...)
+    logical :: seam_upstream = .false.
+    real(wp) :: seam_x0 = 0.0_wp          !< upstream grid origin: min particle x - 0.1 h
+    real(wp) :: seam_inv_cell = 0.0_wp    !< 1 / (2h)
+    integer :: seam_ncol = 0              !< upstream's number of columns (the last absorbs the rest)
   end type grid_t
 
   interface
@@ -156,6 +166,17 @@ contains
         .or. g%origin(d) + g%period(d) - x(d) < g%seam_width
     end do
   end function grid_near_seam
+
+  !> Upstream's seam sweep: a pair whose minimum image crosses the x seam is evaluated
+  !> only when one particle is in upstream's last cell column and the other in its first.
+  pure logical function grid_seam_pair_kept(g, xa, xb) result(kept)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: xa, xb
+    integer :: ca, cb
+    ca = min(g%seam_ncol, int((xa - g%seam_x0) * g%seam_inv_cell) + 1)
+    cb = min(g%seam_ncol, int((xb - g%seam_x0) * g%seam_inv_cell) + 1)
+    kept = (ca == 1 .and. cb == g%seam_ncol) .or. (cb == 1 .and. ca == g%seam_ncol)
+  end function grid_seam_pair_kept
 
   !> Image `image` of particle i at x: 1, i itself over its normal list entries; 2, i reflected
   !> at the symmetry plane over its mirror entries. xi is the image's position, sgn the signs

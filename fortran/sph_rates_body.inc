@@ -1,8 +1,10 @@
 ! Body of one specialised rates routine (sph_forces; the routines are generated from it by
 ! tools/gen_specialisations.py). The generated routine declares the compile-time constants
-! ndim, kernel_kind and visc_kind; everything else is here.
+! ndim, kernel_kind and pair_kind; everything else is here.
 ! Gather form: particle i sums over its listed neighbours j (sph_neighbours) and writes
-! only its own entries. Boundary i lists fluid j only.
+! only its own entries. Boundary i lists fluid j only. The threads take chunks of 32 particles in
+! turn: in cell order the walls (cheap) and the fluid (dear) lie in blocks, which a plain static
+! split would hand to different threads; the result does not depend on the split.
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), vel_visc(ndim, n), rho(n), mass(n), p_over_rho2(n), sound(n)
 ! particle volumes m / rho
@@ -25,9 +27,9 @@ real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), peri
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
 real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
-! SPS only (visc_kind >= visc_sps): stress of i in the frame of the image, gradient sums
+! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
 real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), vj
-real(wp) :: t_grad(ndim * ndim, merge(g%max_nb, 1, visc_kind >= visc_sps))
+real(wp) :: t_grad(ndim * ndim, merge(g%max_nb, 1, pair_kind >= pair_sps_stress))
 logical :: seam_i, keep
 real(wp) :: img(ndim)
 ! pressure_form = 1 only: sum_j V_j (P_j - P_i) grad W and the correction matrix (per image, then total)
@@ -37,7 +39,7 @@ logical :: diff_form
 ! strain average and shifting sums (optional terms)
 real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r, clump
 real(wp) :: shift(ndim), nrm(ndim), len_n, len_s
-logical :: do_avg, do_shift
+logical :: do_avg, do_shift, walk_seam_rule
 ! per-thread scratch of the three passes, one slot per list entry
 integer :: jl(g%max_nb)
 real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb), t_drho(g%max_nb), t_acc(ndim, g%max_nb), t_xsph(ndim, g%max_nb), &
@@ -49,12 +51,13 @@ inv_period = g%inv_period(1:ndim)
 sa = max(1, g%sym_axis)
 sc = g%sym_coord
 diff_form = prm%pressure_form == 1
+walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
 do_shift = prm%shift%active
-!$omp parallel do default(none) schedule(static) &
+!$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift) &
+!$omp          do_avg, do_shift, walk_seam_rule) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
 !$omp   private(pg_img, kgc_img, pg_i, kgc_i, vol_j, pdiff, ps_img, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad, t_f, ddt, drho_h, keep, img) &
@@ -70,7 +73,7 @@ do i = 1, n
   rho_i = rho(i)
   pr_i = p_over_rho2(i)
   c_i = sound(i)
-  if (visc_kind >= visc_sps) grad_i = 0.0_wp
+  if (pair_kind >= pair_sps_stress) grad_i = 0.0_wp
   if (diff_form) then
     pg_i = 0.0_wp
     kgc_i = 0.0_wp
@@ -92,47 +95,19 @@ do i = 1, n
   ! image 1: i itself over its normal entries; image 2 (near a symmetry plane): i reflected
   ! over its mirror entries, vector results reflected back (sgn)
   do image = 1, merge(2, 1, g%nnb_m(i) > 0)
-    xi = pos(:, i)
-    vi = vel(:, i)
-    sgn = 1.0_wp
-    k_lo = 1
-    k_hi = g%nnb(i)
-    if (image == 2) then
-      xi(sa) = 2.0_wp * sc - xi(sa)
-      vi(sa) = -vi(sa)
-      sgn(sa) = -1.0_wp
-      k_lo = g%nnb(i) + 1
-      k_hi = g%nnb(i) + g%nnb_m(i)
-    end if
-    if (visc_kind >= visc_sps .or. diff_form) then
+    include 'sph_pair_walk.inc'
+    ! the image's velocity (its normal component reflected)
+    vi = vel(:, i) * sgn
+    if (pair_kind >= pair_sps_stress .or. diff_form) then
       ! a tensor seen from the reflected image changes sign in its (sa, other) components
       do b = 1, ndim
         do a = 1, ndim
           sgn2(a + ndim * (b - 1)) = sgn(a) * sgn(b)
         end do
       end do
-      if (visc_kind >= visc_sps) tau_i = sps_tau(:, i) * sgn2
+      if (pair_kind >= pair_sps_stress) tau_i = sps_tau(:, i) * sgn2
     end if
     if (kind(i) == kind_fluid) then
-      ! pass 1: compact the listed j inside the support (branch-free store, scalar)
-      m = 0
-      do k = k_lo, k_hi
-        j = g%nbr(k, i)
-        dr = xi - pos(:, j)
-        ! minimum image across a periodic seam (exactly dr elsewhere)
-        keep = .true.
-        if (seam_i) then
-          img = anint(dr * inv_period)
-          dr = dr - period * img
-          ! upstream compatibility: drop the seam pairs upstream's cell sweep misses
-          if (prm%seam_upstream .and. img(1) /= 0.0_wp) keep = seam_pair_kept(prm, xi(1), pos(1, j))
-        end if
-        r2 = sum(dr * dr)
-        jl(m + 1) = j
-        drl(:, m + 1) = dr
-        r2l(m + 1) = r2
-        if (r2 < ker%support2 .and. keep) m = m + 1
-      end do
       ! pass 2: the pair terms, independent per pair so the compiler can vectorise
       do k = 1, m
         j = jl(k)
@@ -152,23 +127,35 @@ do i = 1, n
         inv_rho_bar = 2.0_wp / (rho_i + rho(j))
         ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
         coef = pr_i + p_over_rho2(j)
-        select case (visc_kind)
-        case (visc_artificial)
+        select case (pair_kind)
+        case (pair_artificial)
           ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
           ! min() instead of a branch: receding pairs add exactly zero
           mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
           coef = coef - prm%alpha * 0.5_wp * (c_i + sound(j)) * mu * inv_rho_bar
           t_acc(:, k) = (mass(j) * coef) * gradw
-        case (visc_laminar)
+        case (pair_laminar)
           ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
           lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
-        case default
-          ! laminar + SPS: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W (sph_turbulence);
-          ! in the eddy-viscosity form the eddy viscosity joins nu0 in the Lo & Shao pair term (which
-          ! acts on v_ij itself, so it also damps row-by-row slip that the gradient cannot see) and
-          ! tau holds only the isotropic part; in the stress form nu_t_weight = 0
+        case (pair_sps_eddy)
+          ! laminar + SPS in eddy-viscosity form: the eddy viscosity joins nu0 in the Lo & Shao pair
+          ! term (which acts on v_ij itself, so it also damps row-by-row slip that the gradient
+          ! cannot see) and the SPS stress is isotropic, tau = t I, a pressure-like term:
+          ! + sum_j m_j (t_i/rho_i^2 + t_j/rho_j^2) grad W (sph_turbulence)
           lam = 2.0_wp * (prm%nu0 + prm%nu_t_weight * (nu_t(i) + nu_t(j))) * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          t_acc(:, k) = (mass(j) * (coef - (tau_i(1) + sps_tau(1, j)))) * gradw - (mass(j) * lam) * dvv
+          ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
+          vj = vol(j)
+          do b = 1, ndim
+            do a = 1, ndim
+              t_grad(a + ndim * (b - 1), k) = -vj * dvv(a) * gradw(b)
+            end do
+          end do
+        case default
+          ! laminar + SPS in stress form: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W
+          ! (sph_turbulence), the eddy viscosity acting through the stress alone
+          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           do a = 1, ndim
             stress(a) = 0.0_wp
             do b = 1, ndim
@@ -219,7 +206,7 @@ do i = 1, n
         xsph_i = xsph_i - sgn * t_xsph(:, k)
         vmax_i = max(vmax_i, t_vmax(k))
       end do
-      if (visc_kind >= visc_sps) then
+      if (pair_kind >= pair_sps_stress) then
         do k = 1, m
           grad_i = grad_i + sgn2 * t_grad(:, k)
         end do
@@ -280,19 +267,10 @@ do i = 1, n
       end if
     else
       ! boundary particles: continuity only, over their fluid neighbours
-      do k = k_lo, k_hi
-        j = g%nbr(k, i)
-        dr = xi - pos(:, j)
-        if (seam_i) then
-          img = anint(dr * inv_period)
-          dr = dr - period * img
-          if (prm%seam_upstream .and. img(1) /= 0.0_wp) then
-            if (.not. seam_pair_kept(prm, xi(1), pos(1, j))) cycle
-          end if
-        end if
-        r2 = sum(dr * dr)
-        if (r2 >= ker%support2) cycle
-        r = sqrt(r2)
+      do k = 1, m
+        j = jl(k)
+        dr = drl(:, k)
+        r = sqrt(r2l(k))
         q = r * ker%inv_h
         include 'sph_kernel_eval.inc'
         gradw = f * dr
@@ -339,6 +317,6 @@ do i = 1, n
   xsph(:, i) = xsph_i
   visc_rate(i) = vmax_i
   drho(i) = drho_i
-  if (visc_kind >= visc_sps) vel_grad(:, i) = grad_i
+  if (pair_kind >= pair_sps_stress) vel_grad(:, i) = grad_i
 end do
 !$omp end parallel do

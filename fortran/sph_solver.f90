@@ -7,7 +7,7 @@ module sph_solver
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
   use sph_neighbours, only: grid_t, grid_init, grid_update
-  use sph_forces, only: pair_params_t, forces_compute
+  use sph_forces, only: pair_params_t, forces_compute, pair_kind_of
   use sph_density_filter, only: shepard_filter
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final, &
@@ -114,16 +114,17 @@ contains
       call kernel_init(s%kernel, opt%kernel, opt%dim, opt%h, ierr, errmsg, &
                        upstream_constants=opt%kernel_upstream_constants == 1)
       if (ierr /= 0) return
-      call setup_upstream_pair_options(s)
       call eos_init(s%eos, opt%rho0, opt%c0)
       call grid_init(s%grid, opt, p%n, ierr, errmsg)
       if (ierr /= 0) return
+      call setup_upstream_pair_options(s)   ! after grid_init: the seam rule lives in the grid
       s%relax_s0 = lattice_kernel_sum(s%kernel, opt%dim, opt%dx)
       s%pair%eta2 = (0.1_wp * opt%h)**2
       s%pair%alpha = opt%alpha
       s%pair%nu0 = opt%nu0
       s%pair%delta = opt%density_diffusion
       s%pair%pressure_form = opt%pressure_gradient
+      s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form)
       if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
@@ -144,13 +145,13 @@ contains
       call kernel_eval(s%kernel, s%opt%tensile_dp_ratio * s%opt%h, w_dp, f_dp)
       s%pair%inv_w_dp = 1.0_wp / w_dp
     end if
-    s%pair%seam_upstream = s%opt%seam_upstream == 1
-    if (s%pair%seam_upstream) then
+    s%grid%seam_upstream = s%opt%seam_upstream == 1
+    if (s%grid%seam_upstream) then
       ! upstream's grid: origin 0.1 h left of the leftmost particle, 2h columns up to the
       ! container end, the last column absorbing the remainder (algorithm notes section 15)
-      s%pair%seam_x0 = minval(s%particles%pos(1, 1:s%particles%n)) - 0.1_wp * s%opt%h
-      s%pair%seam_inv_cell = 1.0_wp / (2.0_wp * s%opt%h)
-      s%pair%seam_ncol = max(1, int((s%opt%domain_max(1) - s%pair%seam_x0) * s%pair%seam_inv_cell))
+      s%grid%seam_x0 = minval(s%particles%pos(1, 1:s%particles%n)) - 0.1_wp * s%opt%h
+      s%grid%seam_inv_cell = 1.0_wp / (2.0_wp * s%opt%h)
+      s%grid%seam_ncol = max(1, int((s%opt%domain_max(1) - s%grid%seam_x0) * s%grid%seam_inv_cell))
     end if
   end subroutine setup_upstream_pair_options
 
@@ -203,7 +204,7 @@ contains
     if (s%opt%pressure_split == 1) call pressure_split_pair_pressure(s%particles, s%opt%rho0, &
       s%opt%gravity(s%opt%dim), s%opt%pressure_split_level)
     call lap(s, phase_sps, t)
-    call forces_compute(s%particles, s%grid, s%kernel, s%pair, visc, ierr)
+    call forces_compute(s%particles, s%grid, s%kernel, s%pair, ierr)
     if (ierr /= 0) then
       call no_specialisation('pair loop', errmsg); return
     end if

@@ -14,8 +14,12 @@ from __future__ import annotations
 import itertools
 import re
 import sys
-import tomllib
 from pathlib import Path
+
+try:
+    import tomllib
+except ImportError:   # Python 3.10
+    import tomli as tomllib
 
 INCLUDE = re.compile(r"^(\s*)include\s+'([^']+)'\s*$", re.IGNORECASE)
 
