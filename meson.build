@@ -89,7 +89,8 @@ endforeach
 f2py_out = custom_target('f2py',
   input: shims,
   output: ['_coremodule.c', '_core-f2pywrappers.f'],
-  command: [py, '-m', 'f90wrap', '--f2py-f90wrap', '@INPUT@', '-m', '_core', '--lower',
+  depend_files: files('tools/run_f2py.py'),
+  command: [py, files('tools/run_f2py.py'), '@OUTDIR@', '--', '@INPUT@', '-m', '_core', '--lower',
             '--build-dir', '@OUTDIR@'])
 
 py.extension_module('_core',

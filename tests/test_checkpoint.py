@@ -248,10 +248,12 @@ def resume_cli(out: Path):
     return stdout
 
 
-def test_sigterm_writes_checkpoint_and_resume_matches(reference_run, tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_writes_checkpoint_and_resume_matches(reference_run, tmp_path, sig):
+    # Ctrl-C (SIGINT) behaves as SIGTERM: the step in progress ends, a checkpoint is written
     out = tmp_path / "run"
-    code, stderr = start_and_interrupt(out, signal.SIGTERM)
-    assert code == 128 + signal.SIGTERM, stderr
+    code, stderr = start_and_interrupt(out, sig)
+    assert code == 128 + sig, stderr
     assert "--resume" in stderr and str(out) in stderr
     ck = checkpoint.read_checkpoint(checkpoint.checkpoint_path(out))
     assert 0 < ck["attrs"]["time"] < 2.0
@@ -283,3 +285,24 @@ def test_cli_resume_refuses_case_changes(tmp_path):
     proc = cli("still_water", "--resume", str(tmp_path))
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 2 and "no checkpoint" in err
+
+
+def test_keyboard_interrupt_in_the_api_stops_at_a_step_boundary():
+    """Ctrl-C in a script: the core finishes the advance call it is in (no jump out of the
+    Fortran), run() raises KeyboardInterrupt, and continuing gives the uninterrupted result."""
+    import threading
+
+    cfg = load_case("dambreak", quick=True)
+    ref = sr.Simulation(cfg, threads=1)
+    ref.run(until=0.3, output_every=0.1, progress=False)
+    sim = sr.Simulation(cfg, threads=1)
+    timer = threading.Timer(0.5, signal.pthread_kill, (threading.main_thread().ident, signal.SIGINT))
+    timer.start()
+    with pytest.raises(KeyboardInterrupt):
+        sim.run(until=100.0, output_every=0.1, progress=False)
+    timer.join()
+    assert 0.0 < sim.time < 0.3
+    sim.run(until=0.3, output_every=0.1, progress=False)
+    a, b = ref.state(), sim.state()
+    for key in ("pos", "vel", "rho"):
+        assert np.array_equal(a[key], b[key]), key

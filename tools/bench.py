@@ -69,7 +69,7 @@ EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
 
 
 def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: int, start_run: str | None,
-               sets: dict) -> dict:
+               sets: dict, label: str = "") -> dict:
     from sphysics_rough import checkpoint
     from sphysics_rough.case import load_case
 
@@ -88,7 +88,9 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
     core.advance(1e30, warm)   # warm-up: first list build, caches
     if sim.probes is not None:
         sim.probes.flush()
-    core.reset_phase_seconds()
+    timers = hasattr(core, "phase_seconds")   # (a build before the phase timers has none)
+    if timers:
+        core.reset_phase_seconds()
     t_sim0, s0 = sim.time, sim.step
     t0 = time.perf_counter()
     left = steps
@@ -107,9 +109,9 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
     nsteps = sim.step - s0
     rate = sim.n_particles * nsteps / wall
     evals = EVALUATIONS_PER_STEP[cfg.time.integrator]
-    phases = core.phase_seconds()
-    timed = sum(phases.values())
-    row = {"case": name, "dim": cfg.dim, "variant": variant, "threads": threads, "t_start": round(t_sim0, 3),
+    phases = core.phase_seconds() if timers else {}
+    timed = sum(phases.values()) if timers else float("nan")
+    row = {"build": label, "case": name, "dim": cfg.dim, "variant": variant, "threads": threads, "t_start": round(t_sim0, 3),
            "particles": sim.n_particles, "h_over_dx": round(cfg.h / cfg.geometry.dx, 3), "steps": nsteps,
            "steps_per_sim_s": round(nsteps / (sim.time - t_sim0)), "wall_s": round(wall, 2),
            "M_particle_steps_per_s": round(rate / 1e6, 3),
@@ -125,7 +127,7 @@ def main_case(args) -> None:
     for item in args.set:
         key, _, value = item.partition("=")
         sets[key] = _parse_value(value)
-    rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets)
+    rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets, args.label)
             for v in args.variants for th in args.threads]
     df = pd.DataFrame(rows)
     one = {(r.variant): r.M_particle_steps_per_s for r in df.itertuples() if r.threads == 1}
@@ -138,8 +140,10 @@ def main_case(args) -> None:
     pd.set_option("display.max_columns", 50)
     phase_cols = [c for c in df.columns if c.endswith("_pct")]
     print(df.drop(columns=phase_cols).to_string(index=False))
-    print("\nshare of the step loop's wall time per phase [%]:")
-    print(df[["variant", "threads"] + phase_cols].to_string(index=False))
+    if phase_cols:
+        print("\nshare of the step loop's wall time per phase [%]:")
+    if phase_cols:
+        print(df[["variant", "threads"] + phase_cols].to_string(index=False))
     if args.csv:
         df.to_csv(args.csv, index=False)
 
@@ -152,6 +156,7 @@ def main() -> None:
     ap.add_argument("--variants", nargs="+", default=["default", "bare"], choices=sorted(VARIANTS))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="with --case: an override")
     ap.add_argument("--csv", default=None, help="with --case: also write the table to this CSV file")
+    ap.add_argument("--label", default="", help="with --case: a name for this build in the table")
     ap.add_argument("--steps", type=int, default=300, help="timed steps per configuration")
     ap.add_argument("--dx", type=float, nargs="+", default=[0.03, 0.015])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
