@@ -263,10 +263,12 @@ contains
     type(particles_t), intent(inout) :: p
     integer :: i, c, ic(max_dim), slot
 
+    !$omp parallel do default(none) shared(g, p) private(i, ic)
     do i = 1, p%n
       call grid_cell_coords(g, p%pos(:, i), ic)
       g%cell_of(i) = 1 + ic(1) + g%nc(1) * (ic(2) + g%nc(2) * ic(3))
     end do
+    !$omp end parallel do
     g%cell_start = 0
     do i = 1, p%n
       g%cell_start(g%cell_of(i) + 1) = g%cell_start(g%cell_of(i) + 1) + 1

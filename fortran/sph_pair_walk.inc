@@ -27,7 +27,9 @@ do k = k_lo, k_hi
   dr = xi - pos(:, j)
   keep = .true.
   if (seam_i) then
-    img = anint(dr * inv_period)
+    ! anint(dr / period) without the libm call: |dr| < period, so the image is -1, 0 or 1
+    ! (rounded half away from zero, as anint)
+    img = merge(1.0_wp, 0.0_wp, dr * inv_period >= 0.5_wp) - merge(1.0_wp, 0.0_wp, dr * inv_period <= -0.5_wp)
     dr = dr - period * img
     if (walk_seam_rule .and. img(1) /= 0.0_wp) keep = grid_seam_pair_kept(g, xi(1), pos(1, j))
   end if

@@ -99,38 +99,56 @@ contains
 
   contains
 
+    ! each permutation in two parallel sweeps through rwork (a gather, then a copy): the
+    ! re-sort at every neighbour-list rebuild is otherwise a serial phase of the step
     subroutine permute_vector(a)
       real(wp), intent(inout) :: a(:,:)
       integer :: k, d, m
       m = size(a, 1)
+      !$omp parallel do private(k, d)
       do k = 1, p%n
         do d = 1, m
           p%rwork(d + m * (k - 1)) = a(d, order(k))
         end do
       end do
+      !$omp end parallel do
+      !$omp parallel do private(k, d)
       do k = 1, p%n
         do d = 1, m
           a(d, k) = p%rwork(d + m * (k - 1))
         end do
       end do
+      !$omp end parallel do
     end subroutine permute_vector
 
     subroutine permute_scalar(a)
       real(wp), intent(inout) :: a(:)
       integer :: k
+      !$omp parallel do private(k)
       do k = 1, p%n
         p%rwork(k) = a(order(k))
       end do
-      a(1:p%n) = p%rwork(1:p%n)
+      !$omp end parallel do
+      !$omp parallel do private(k)
+      do k = 1, p%n
+        a(k) = p%rwork(k)
+      end do
+      !$omp end parallel do
     end subroutine permute_scalar
 
     subroutine permute_int(a)
       integer, intent(inout) :: a(:)
       integer :: k
+      !$omp parallel do private(k)
       do k = 1, p%n
         p%iwork(k) = a(order(k))
       end do
-      a(1:p%n) = p%iwork(1:p%n)
+      !$omp end parallel do
+      !$omp parallel do private(k)
+      do k = 1, p%n
+        a(k) = p%iwork(k)
+      end do
+      !$omp end parallel do
     end subroutine permute_int
   end subroutine particles_permute
 
