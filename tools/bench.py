@@ -23,7 +23,9 @@ developed flow (frequent neighbour-list rebuilds) rather than the lattice start.
 default (the case as it is), bare (symmetric pressure, artificial viscosity 0.1, no shifting,
 delta-SPH, density relaxation or drag: the bare pair loop), verlet (the case with the
 one-evaluation Verlet step). Prints M particle-steps/s, M particle force evaluations/s and
-the share of each phase of the step (the core's timers, sph_timers).
+the share of each phase of the step (the core's timers, sph_timers). The steps are timed in
+--chunks parts: M_particle_steps_per_s is the best part (least disturbed by other load on a shared
+machine), median_M the median.
 """
 from __future__ import annotations
 
@@ -31,6 +33,7 @@ import argparse
 import time
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 import sphysics_rough as sr
@@ -69,7 +72,7 @@ EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
 
 
 def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: int, start_run: str | None,
-               sets: dict, label: str = "") -> dict:
+               sets: dict, label: str = "", chunks: int = 5) -> dict:
     from sphysics_rough import checkpoint
     from sphysics_rough.case import load_case
 
@@ -93,28 +96,39 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
         core.reset_phase_seconds()
     t_sim0, s0 = sim.time, sim.step
     t0 = time.perf_counter()
-    left = steps
     failed = ""
-    while left > 0:   # in chunks, taking the probe samples as a run does
-        k = min(left, 200)
-        try:
-            core.advance(1e30, k)
-        except sr.SimulationError as exc:   # a variant unstable from this state: time what ran
-            failed = str(exc)[:60]
+    # the steps in `chunks` equal chunks, each timed: the best chunk is the machine's speed with
+    # the least interference (a shared VM's timings scatter by 10-20 %), the median its typical one
+    chunk_rates = []
+    per_chunk = max(1, steps // chunks)
+    for _ in range(chunks):
+        c0, cs = time.perf_counter(), sim.step
+        left = per_chunk
+        while left > 0:   # in calls of at most 200 steps, taking the probe samples as a run does
+            k = min(left, 200)
+            try:
+                core.advance(1e30, k)
+            except sr.SimulationError as exc:   # a variant unstable from this state: time what ran
+                failed = str(exc)[:60]
+                break
+            if sim.probes is not None:
+                sim.probes.flush()
+            left -= k
+        if sim.step > cs:
+            chunk_rates.append(sim.n_particles * (sim.step - cs) / (time.perf_counter() - c0))
+        if failed:
             break
-        if sim.probes is not None:
-            sim.probes.flush()
-        left -= k
     wall = time.perf_counter() - t0
     nsteps = sim.step - s0
-    rate = sim.n_particles * nsteps / wall
+    rate = float(np.max(chunk_rates)) if chunk_rates else 0.0
+    median = float(np.median(chunk_rates)) if chunk_rates else 0.0
     evals = EVALUATIONS_PER_STEP[cfg.time.integrator]
     phases = core.phase_seconds() if timers else {}
     timed = sum(phases.values()) if timers else float("nan")
     row = {"build": label, "case": name, "dim": cfg.dim, "variant": variant, "threads": threads, "t_start": round(t_sim0, 3),
            "particles": sim.n_particles, "h_over_dx": round(cfg.h / cfg.geometry.dx, 3), "steps": nsteps,
            "steps_per_sim_s": round(nsteps / (sim.time - t_sim0)), "wall_s": round(wall, 2),
-           "M_particle_steps_per_s": round(rate / 1e6, 3),
+           "M_particle_steps_per_s": round(rate / 1e6, 3), "median_M": round(median / 1e6, 3),
            "M_force_evals_per_s": round(evals * rate / 1e6, 3),
            "untimed_pct": round(100 * (wall - timed) / wall, 1), "stopped": failed}
     row.update({f"{k}_pct": round(100 * v / wall, 1) for k, v in phases.items()})
@@ -127,7 +141,7 @@ def main_case(args) -> None:
     for item in args.set:
         key, _, value = item.partition("=")
         sets[key] = _parse_value(value)
-    rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets, args.label)
+    rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets, args.label, args.chunks)
             for v in args.variants for th in args.threads]
     df = pd.DataFrame(rows)
     one = {(r.variant): r.M_particle_steps_per_s for r in df.itertuples() if r.threads == 1}
@@ -157,6 +171,8 @@ def main() -> None:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="with --case: an override")
     ap.add_argument("--csv", default=None, help="with --case: also write the table to this CSV file")
     ap.add_argument("--label", default="", help="with --case: a name for this build in the table")
+    ap.add_argument("--chunks", type=int, default=5,
+                    help="with --case: time the steps in this many chunks; the table gives the best and the median")
     ap.add_argument("--steps", type=int, default=300, help="timed steps per configuration")
     ap.add_argument("--dx", type=float, nargs="+", default=[0.03, 0.015])
     ap.add_argument("--threads", type=int, nargs="+", default=[1, 2])
