@@ -76,9 +76,12 @@ def _parse_value(text: str):
 
 
 # measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
-# probes) with 2 threads on this project's 2-vCPU machine kind, particle-steps/s: 2D condition 8
-# at dx 5 mm 0.99 M (the README's main job, 260 s), 3D half width at dx 10 mm 0.12 M (2026-12-13)
-EXPECTED_RATE = {2: 1.0e6, 3: 0.12e6}
+# probes) with 2 threads on this project's 2-vCPU machine kind, particle-steps/s, at the case's
+# h / dx: 2D condition 8 at dx 5 mm 1.41 M (the README's main job end to end, 182 s), 3D half
+# width at dx 10 mm 0.24 M (docs/performance.md, 2026-12-15). The cost of a particle-step grows
+# with the neighbours in the support, (h / dx)^dim.
+EXPECTED_RATE = {2: 1.4e6, 3: 0.24e6}
+EXPECTED_RATE_H_OVER_DX = {2: 0.92 * math.sqrt(2), 3: 0.92 * math.sqrt(3)}
 
 
 def expected_cost(cfg: CaseConfig, n_particles: int, until: float | None = None) -> str:
@@ -89,7 +92,8 @@ def expected_cost(cfg: CaseConfig, n_particles: int, until: float | None = None)
     dt = cfg.time.cfl * min(cfg.h / (1.1 * cfg.c0), math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
         else cfg.time.dt
     steps = (cfg.time.end_time if until is None else until) / dt
-    wall = n_particles * steps / EXPECTED_RATE[cfg.dim]
+    rate = EXPECTED_RATE[cfg.dim] * (EXPECTED_RATE_H_OVER_DX[cfg.dim] * cfg.geometry.dx / cfg.h) ** cfg.dim
+    wall = n_particles * steps / rate
     return (f"expected cost: {n_particles} particles x ~{steps:,.0f} steps (dt ~ {dt:.2g} s) = "
             f"{n_particles * steps / 1e6:,.0f} M particle-steps, ~{wall / 60:.1f} min on 2 cores")
 
