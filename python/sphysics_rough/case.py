@@ -130,6 +130,18 @@ def make_figures(cfg: CaseConfig, run_dir: Path, sim: Simulation) -> list[Path]:
     return out
 
 
+def _check_flags(ap: argparse.ArgumentParser, args) -> None:
+    """The numeric flags' ranges, before anything runs (argparse exits with code 2)."""
+    for flag, value, ok, rule in (
+            ("--until", args.until, lambda v: math.isfinite(v) and v > 0, "a finite time > 0 [s]"),
+            ("--output-every", args.output_every, lambda v: math.isfinite(v) and v > 0, "a finite interval > 0 [s]"),
+            ("--threads", args.threads, lambda v: v >= 1, "an integer >= 1"),
+            ("--checkpoint-every", args.checkpoint_every, lambda v: math.isfinite(v) and v >= 0,
+             "a finite number of wall seconds >= 0 (0: at every output)")):
+        if value is not None and not ok(value):
+            ap.error(f"{flag} {value!r} is out of range: must be {rule}")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case", description="Run an SPH case.")
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
@@ -151,6 +163,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
                     help="wall seconds between checkpoints (0: at every output; default time.checkpoint_every)")
     args = ap.parse_args(argv)
+    _check_flags(ap, args)
     if args.resume is not None and args.name and not args.list:
         return _main_resume(ap, args)
 
@@ -209,14 +222,22 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
     overrides = {} if args.checkpoint_every is None else {"time.checkpoint_every": args.checkpoint_every}
     try:
         expected = load_case(args.name).name
-        sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides)
-        if sim.config.name != expected:
-            raise ValueError(f"{run_dir} holds a run of case {sim.config.name!r}, not {expected!r}")
+        # a finished run is reported before anything in its folder is touched
+        ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(run_dir))
+        checkpoint.check_case_name(ckpt, expected, run_dir)
+        attrs = ckpt["attrs"]
+        t_ckpt, until = float(attrs["time"]), float(attrs["until"]) if args.until is None else args.until
+        if not math.isfinite(until):
+            raise ValueError(f"--until {until!r} is out of range: must be a finite time > {t_ckpt:g} s")
+        if until <= t_ckpt * (1 + 1e-12):
+            print(f"{run_dir}: the run is complete at t = {t_ckpt:g} s (until = {until:g} s); "
+                  f"give --until T with T > {t_ckpt:g} to extend it")
+            return 0
+        sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, expected_name=expected)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     cfg = sim.config
-    until = schedule.until if args.until is None else args.until
     output_every = schedule.output_every if args.output_every is None else args.output_every
     print(f"{cfg.name}: resuming {run_dir} at t = {sim.time:.6g} s, step {sim.step} "
           f"({sim.n_particles} particles) -> until t = {until:g} s")

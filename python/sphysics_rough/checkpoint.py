@@ -185,24 +185,38 @@ def clean_after(run_dir: str | Path, step: int) -> list[Path]:
     return removed
 
 
-def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict | None = None):
+def check_case_name(ckpt: dict, expected_name: str, run_dir: str | Path) -> None:
+    """Refuses (ValueError) a checkpoint of another case than ``expected_name``."""
+    stored = config_of(ckpt).name
+    if stored != expected_name:
+        raise ValueError(f"{run_dir} holds a run of case {stored!r}, not {expected_name!r}: nothing was changed "
+                         f"there (resume it as: {stored} --resume {run_dir})")
+
+
+def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict | None = None,
+           expected_name: str | None = None):
     """A Simulation continuing the run in ``run_dir`` from its checkpoint, with the folder
     cleaned of everything written after it. Returns (simulation, schedule).
 
-    ``overrides`` may change only how the run is checkpointed (time.checkpoint_every)."""
+    Everything is checked before anything in the folder is touched: the checkpoint must read, be
+    of case ``expected_name`` (when given) and take the overrides, which may change only how the
+    run is checkpointed (time.checkpoint_every)."""
     from .simulation import Simulation
 
     run_dir = Path(run_dir)
     ckpt = read_checkpoint(checkpoint_path(run_dir))
     cfg = config_of(ckpt)
-    sim = Simulation(cfg, threads=threads)
-    schedule = restore(sim, ckpt)
+    if expected_name is not None:
+        check_case_name(ckpt, expected_name, run_dir)
     if overrides:
         allowed = {"time.checkpoint_every"}
         bad = sorted(set(overrides) - allowed)
         if bad:
             raise ValueError(f"cannot change {', '.join(bad)} when resuming: a resumed run continues the "
                              f"stored case (only {', '.join(sorted(allowed))} may change)")
+    sim = Simulation(cfg, threads=threads)
+    schedule = restore(sim, ckpt)
+    if overrides:
         sim.config = cfg.with_overrides(overrides)
     clean_after(run_dir, int(ckpt["attrs"]["step"]))
     io.write_diagnostics(run_dir / "diagnostics.h5", sim.diagnostics())
@@ -262,6 +276,7 @@ def exit_code(signum: int) -> int:
     return 128 + int(signum)
 
 
-__all__ = ["CHECKPOINT_NAME", "Checkpointer", "RunInterrupted", "Schedule", "StopSignals", "checkpoint_path",
+__all__ = ["CHECKPOINT_NAME", "Checkpointer", "RunInterrupted", "Schedule", "StopSignals", "check_case_name",
+           "checkpoint_path",
            "clean_after", "config_of", "exit_code", "read_checkpoint", "restore", "resume",
            "write_checkpoint"]

@@ -81,6 +81,25 @@ def _check_value(name: str, value, meta) -> None:
             raise ValueError(f"{name} = {value!r} is out of range: must be {rule}")
 
 
+def _check_type(name: str, value, default) -> None:
+    """A value of the kind of the field's default: TOML's true/false for a switch (not "false"),
+    an integer for a count (not 2.0 or [2]), a number, a string, a list."""
+    if isinstance(default, bool):
+        ok, want = isinstance(value, bool), "true or false (a TOML boolean, without quotes)"
+    elif isinstance(default, int):
+        ok, want = isinstance(value, int) and not isinstance(value, bool), "an integer"
+    elif isinstance(default, float):
+        ok, want = isinstance(value, (int, float)) and not isinstance(value, bool), "a number"
+    elif isinstance(default, str):
+        ok, want = isinstance(value, str), "a string"
+    elif isinstance(default, list):
+        ok, want = isinstance(value, list), "a list"
+    else:
+        ok, want = True, ""
+    if not ok:
+        raise ValueError(f"{name} = {value!r} must be {want}")
+
+
 class _Section:
     """Common validation of the declared ranges of a config section."""
 
@@ -88,9 +107,13 @@ class _Section:
 
     def validate_fields(self) -> None:
         for f in dataclasses.fields(self):
+            name, value = f"{self._section}.{f.name}", getattr(self, f.name)
+            default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+            if f.metadata.get("choices") is None:   # (a choice names its allowed values itself)
+                _check_type(name, value, default)
             if f.metadata.get("lo") is None and f.metadata.get("hi") is None and f.metadata.get("choices") is None:
                 continue
-            _check_value(f"{self._section}.{f.name}", getattr(self, f.name), f.metadata)
+            _check_value(name, value, f.metadata)
 
     @classmethod
     def from_dict(cls, data: dict, where: str):
@@ -340,8 +363,11 @@ class CaseConfig:
 
     # -- validation -----------------------------------------------------------------------
     def validate(self) -> None:
-        if self.dim not in (2, 3):
+        if isinstance(self.dim, bool) or not isinstance(self.dim, int) or self.dim not in (2, 3):
             raise ValueError(f"dim = {self.dim!r} is not allowed: must be 2 or 3")
+        for key in ("name", "description"):
+            if not isinstance(getattr(self, key), str):
+                raise ValueError(f"{key} = {getattr(self, key)!r} must be a string")
         for section in (self.geometry, self.physics, self.time, self.bed, self.flow, self.probes):
             section.validate_fields()
         self.probes.validate_probes(self.dim)
@@ -510,7 +536,8 @@ class CaseConfig:
 
     def to_toml(self) -> str:
         """TOML text of this configuration (stored with every run)."""
-        lines = [f'name = "{self.name}"', f'description = "{self.description}"', f"dim = {self.dim}"]
+        lines = [f"name = {_toml_value(self.name)}", f"description = {_toml_value(self.description)}",
+                 f"dim = {self.dim}"]
         for sec in ("geometry", "physics", "time", "bed", "flow"):
             lines.append(f"\n[{sec}]")
             for k, v in dataclasses.asdict(getattr(self, sec)).items():
@@ -522,11 +549,27 @@ class CaseConfig:
         return "\n".join(lines) + "\n"
 
 
+def _toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and control characters escaped, so that any name
+    or description reads back as it was."""
+    out = []
+    for ch in text:
+        if ch == '"':
+            out.append('\\"')
+        elif ch == "\\":
+            out.append("\\\\")
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04x}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
 def _toml_value(v) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, str):
-        return f'"{v}"'
+        return _toml_string(v)
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     return repr(v)

@@ -235,8 +235,9 @@ class Simulation:
         After checkpoint.restore the run continues the interrupted run's output times."""
         until = self.config.time.end_time if until is None else float(until)
         output_every = self.config.time.output_every if output_every is None else float(output_every)
-        if not (until >= self.time):
-            raise ValueError(f"until = {until!r} is out of range: must be >= the current time {self.time:g} s")
+        if not (until >= self.time and math.isfinite(until)):
+            raise ValueError(f"until = {until!r} is out of range: must be a finite time >= the current time "
+                             f"{self.time:g} s")
         if not (output_every > 0 and math.isfinite(output_every)):
             raise ValueError(f"output_every = {output_every!r} is out of range: must be > 0")
         if output_dir is not None:
@@ -287,7 +288,11 @@ class Simulation:
                 at_output = self.time >= target - 1e-9 * self.dt
                 if at_output:
                     if target >= next_output - 1e-12:
-                        next_output += output_every
+                        # the next output time after the step just taken: a step longer than
+                        # output_every skips the times it jumped over (no repeated rows, no
+                        # zero-step loop when output_every << dt)
+                        ahead = self.time + 1e-9 * self.dt - next_output   # (the tolerance of a reached target)
+                        next_output += output_every * max(1, math.floor(ahead / output_every) + 1)
                     self._record(wall_offset + wall, rate)
                     self._write_outputs()
                 if ckpt is not None and (stop.signum is not None or ckpt.due(wall_offset + wall, at_output)):

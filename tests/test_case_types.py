@@ -1,0 +1,46 @@
+"""Strict case types and a case file that always reads back: a boolean must be a TOML
+boolean, a count an integer, and any name or description survives case.toml."""
+import pytest
+
+from sphysics_rough.config import CaseConfig
+
+
+def base():
+    return CaseConfig.from_dict({"name": "t", "dim": 2, "geometry": {"type": "box_tank",
+                                 "dx": 0.05, "length": 1.0, "height": 1.0, "fill_depth": 0.5}})
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("geometry.top_wall", "false", "must be true or false"),
+    ("geometry.boundary_layers", 3.0, "must be an integer"),
+    ("geometry.boundary_layers", [3], "must be an integer"),
+    ("geometry.dx", True, "must be a number"),
+    ("physics.kernel", 2, "is not allowed"),
+    ("time.variable_dt", 1, "must be true or false"),
+    ("time.shepard_every", 30.5, "must be an integer"),
+    ("physics.gravity", 9.81, "must be a list"),
+])
+def test_wrong_types_are_refused_naming_the_parameter(key, value, words):
+    with pytest.raises(ValueError) as err:
+        base().with_overrides({key: value})
+    assert key in str(err.value) and words in str(err.value)
+
+
+@pytest.mark.parametrize("dim", [2.0, "2", True])
+def test_dim_must_be_the_integer_2_or_3(dim):
+    data = base().to_dict()
+    data["dim"] = dim
+    with pytest.raises(ValueError, match="dim = .* must be 2 or 3"):
+        CaseConfig.from_dict(data).validate()
+
+
+@pytest.mark.parametrize("text", ['say "hi"', "back\\slash", "tab\there", "line\nbreak", "ünïcode", "del\x7f"])
+def test_any_name_and_description_read_back_from_case_toml(text):
+    cfg = base()
+    data = cfg.to_dict()
+    data["name"], data["description"] = text, text
+    cfg = CaseConfig.from_dict(data)
+    import tomllib
+    back = CaseConfig.from_dict(tomllib.loads(cfg.to_toml()))
+    assert back.name == text and back.description == text
+    assert back.to_toml() == cfg.to_toml()
