@@ -67,6 +67,9 @@ module sph_options
     integer :: sps_trace_dim = 0            !< SPS deviator subtracts trace/sps_trace_dim (0: dim; upstream 3 in 2D)
     integer :: verlet_euler_every = 40      !< Verlet: an Euler step every N steps (upstream ndt_VerletPerform)
     integer :: verlet_first_euler = 1       !< Verlet: 1 = first step is an Euler step; 0 = upstream (v^-1 = v^0)
+    !> Verlet: 1 = the corrections between steps (shift, density relaxation, density filter) act on
+    !> both leap-frog histories (v^n, rho^n and v^n-1, rho^n-1); 0 = on the newer only, as upstream
+    integer :: verlet_sync = 0
     integer :: mls_interval = 0             !< MLS (first-order) density filter every N steps (0: off)
     integer :: seam_upstream = 0            !< 1: emulate upstream's missed x-periodic seam pairs (quirk 23)
     integer :: pressure_split = 0           !< 1: pair loop sees P - rho0 |g| (level - z) (sph_pressure_split)
@@ -234,6 +237,9 @@ contains
     end if
     if (opt%verlet_first_euler /= 0 .and. opt%verlet_first_euler /= 1) then
       call fail_int('verlet_first_euler', opt%verlet_first_euler, 'must be 0 or 1'); return
+    end if
+    if (opt%verlet_sync /= 0 .and. opt%verlet_sync /= 1) then
+      call fail_int('verlet_sync', opt%verlet_sync, 'must be 0 or 1'); return
     end if
     if (opt%mls_interval < 0) then
       call fail_int('mls_interval', opt%mls_interval, 'must be >= 0 (0 = off)'); return

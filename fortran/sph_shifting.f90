@@ -62,17 +62,23 @@ contains
   end subroutine shifting_setup
 
   !> Moves the fluid particles by the shifts of the pair loop (p%shift), all at once so that
-  !> every particle saw the same configuration.
-  subroutine shifting_move(p)
+  !> every particle saw the same configuration. With `history` (a synchronised Verlet step), the
+  !> previous velocity and density (vel_start, rho_start) get the same corrections.
+  subroutine shifting_move(p, history)
     type(particles_t), intent(inout) :: p
+    logical, intent(in) :: history
     integer :: i, d
     d = p%dim
-    !$omp parallel do default(none) shared(p, d) private(i)
+    !$omp parallel do default(none) shared(p, d, history) private(i)
     do i = 1, p%n
       if (p%kind(i) /= kind_fluid) cycle
       p%pos(:, i) = p%pos(:, i) + p%shift(1:d, i)
       p%vel(:, i) = p%vel(:, i) + p%shift(d + 1:2 * d, i)
       p%rho(i) = p%rho(i) + p%shift(2 * d + 1, i)
+      if (history) then
+        p%vel_start(:, i) = p%vel_start(:, i) + p%shift(d + 1:2 * d, i)
+        p%rho_start(i) = p%rho_start(i) + p%shift(2 * d + 1, i)
+      end if
     end do
     !$omp end parallel do
   end subroutine shifting_move

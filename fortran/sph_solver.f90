@@ -234,11 +234,40 @@ contains
     real(wp) :: t
     if (.not. s%pair%shift%active) return
     t = wall_seconds()
-    call shifting_move(s%particles)
+    call shifting_move(s%particles, verlet_synced(s))
     call eos_update(s%eos, s%particles)
     call wrap_domain(s)
     call lap(s, phase_shifting, t)
   end subroutine apply_shift
+
+  !> A Verlet run whose corrections act on both leap-frog histories (opt%verlet_sync): a change to
+  !> rho^n alone would reach only one of the two interleaved chains (rho^n+1 comes from rho^n-1).
+  logical function verlet_synced(s)
+    type(solver_t), intent(in) :: s
+    verlet_synced = s%opt%integrator == integrator_verlet .and. s%opt%verlet_sync == 1
+  end function verlet_synced
+
+  !> rwork(3n+1:4n) = rho, before a correction of the density (carry_density_change).
+  subroutine save_density(p)
+    type(particles_t), intent(inout) :: p
+    integer :: i
+    !$omp parallel do default(none) shared(p) private(i)
+    do i = 1, p%n
+      p%rwork(3 * p%n + i) = p%rho(i)
+    end do
+    !$omp end parallel do
+  end subroutine save_density
+
+  !> The change of rho since save_density, added to the previous density of the Verlet history.
+  subroutine carry_density_change(p)
+    type(particles_t), intent(inout) :: p
+    integer :: i
+    !$omp parallel do default(none) shared(p) private(i)
+    do i = 1, p%n
+      p%rho_start(i) = p%rho_start(i) + (p%rho(i) - p%rwork(3 * p%n + i))
+    end do
+    !$omp end parallel do
+  end subroutine carry_density_change
 
   !> Adds the wall time since t to phase `phase` and restarts t.
   subroutine lap(s, phase, t)
@@ -336,8 +365,10 @@ contains
     if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
       call grid_update(s%grid, s%particles)
       call lap(s, phase_neighbours, t)
+      if (verlet_synced(s)) call save_density(s%particles)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
                          s%relax_s0)
+      if (verlet_synced(s)) call carry_density_change(s%particles)
       call eos_update(s%eos, s%particles)
       call lap(s, phase_density_relax, t)
     end if
@@ -345,6 +376,7 @@ contains
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then
       call grid_update(s%grid, s%particles)
       call lap(s, phase_neighbours, t)
+      if (verlet_synced(s)) call save_density(s%particles)
       if (every_nth(s%step, s%opt%shepard_interval)) then
         call shepard_filter(s%particles, s%grid, s%kernel, ierr)
         if (ierr /= 0) then
@@ -352,6 +384,7 @@ contains
         end if
       end if
       if (every_nth(s%step, s%opt%mls_interval)) call mls_filter(s%particles, s%grid, s%kernel)
+      if (verlet_synced(s)) call carry_density_change(s%particles)
       call eos_update(s%eos, s%particles)
       call lap(s, phase_density_filter, t)
     end if

@@ -261,3 +261,19 @@ def test_expected_cost_follows_the_end_time():
     steps = [float(expected_cost(cfg, 1000, until).split("~")[1].split()[0].replace(",", ""))
              for until in (None, 60.0)]
     assert steps[1] == pytest.approx(steps[0] * 60.0 / cfg.time.end_time, rel=1e-3)
+
+
+def test_synchronised_verlet_carries_the_corrections_to_both_histories():
+    """Upstream's Verlet applies the Shepard filter, the density relaxation and the shift to
+    rho^n and v^n only; rho^n+1 comes from rho^n-1, so the two interleaved chains drift apart and
+    the condition case blows up within about 400 steps. With time.verlet_sync both histories get
+    the same corrections and the run goes on."""
+    cfg = load_case("condition8", quick=True, overrides={"time.integrator": "verlet", "time.verlet_sync": True})
+    sim = sr.Simulation(cfg, threads=1)
+    sim._core.advance(1e30, 1200)
+    fluid = sim.view("kind") == 0
+    rho, rho_prev = sim.view("rho")[fluid], sim.view("rho_start")[fluid]
+    assert sim.step == 1200
+    assert abs(rho.mean() / 1000.0 - 1.0) < 0.03
+    # the two chains agree to a small fraction of the hydrostatic density range
+    assert np.percentile(np.abs(rho - rho_prev), 99) < 2.0

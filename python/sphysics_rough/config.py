@@ -211,6 +211,8 @@ class TimeConfig(_Section):
     rho_max_ratio: float = _field(1.25, lo=1.0, hi=10.0, lo_open=True, hi_open=True)
     mls_every: int = _field(0, lo=0, hi=100000, doc="MLS density filter every N steps (0: off)")
     verlet_euler_every: int = _field(40, lo=1, hi=100000, doc="Verlet: an Euler step every N steps")
+    verlet_sync: bool = _field(False, doc="Verlet: the shift, density relaxation and density filter act on both "
+                                          "leap-frog histories (false: on the newer only, as upstream)")
     checkpoint_every: float = _field(300.0, lo=0.0, hi=1e6, doc="wall seconds between checkpoints "
                                      "of a run with an output folder (0: at every output)")
 

@@ -90,6 +90,7 @@ class Simulation:
         self._load_turbulence_and_roughness(o)
         o.mls_interval = cfg.time.mls_every
         o.verlet_euler_every = cfg.time.verlet_euler_every
+        o.verlet_sync = int(cfg.time.verlet_sync)
         if cfg.physics.tensile_correction:
             o.tensile_dp_ratio = cfg.geometry.dx / cfg.h
         from .profiles import apply_profile
