@@ -14,16 +14,17 @@ module sph_density_filter
   public :: shepard_filter, kernel_average
 
   interface
-    !> The kernel average, specialised per dimension and kernel (generated from
-    !> sph_kernel_average_body.inc: sph_density_filter_specialised.f90); ierr = 1 where none is.
-    module subroutine kernel_average_dispatch(p, g, ker, field, out, ierr)
+    !> Kernel (Shepard) average of a fluid field over the neighbour list, specialised per
+    !> dimension and kernel (generated from sph_kernel_average_body.inc:
+    !> sph_density_filter_specialised.f90); ierr = 1 where no routine is specialised.
+    module subroutine kernel_average(p, g, ker, field, out, ierr)
       type(particles_t), intent(in) :: p
       type(grid_t), intent(in) :: g
       type(kernel_t), intent(in) :: ker
       real(wp), intent(in) :: field(:)
       real(wp), intent(out) :: out(:)
       integer, intent(out) :: ierr
-    end subroutine kernel_average_dispatch
+    end subroutine kernel_average
   end interface
 
 contains
@@ -37,17 +38,5 @@ contains
     call kernel_average(p, g, ker, p%rho(1:p%n), p%rwork(1:p%n), ierr)
     if (ierr == 0) p%rho(1:p%n) = p%rwork(1:p%n)
   end subroutine shepard_filter
-
-  !> Kernel (Shepard) average of a fluid field over the neighbour list; ierr = 1: no routine is
-  !> specialised for this dimension and kernel.
-  subroutine kernel_average(p, g, ker, field, out, ierr)
-    type(particles_t), intent(in) :: p
-    type(grid_t), intent(in) :: g
-    type(kernel_t), intent(in) :: ker
-    real(wp), intent(in) :: field(:)
-    real(wp), intent(out) :: out(:)
-    integer, intent(out) :: ierr
-    call kernel_average_dispatch(p, g, ker, field, out, ierr)
-  end subroutine kernel_average
 
 end module sph_density_filter
