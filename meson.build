@@ -127,6 +127,7 @@ py.install_sources(
   'python/sphysics_rough/metrics.py',
   'python/sphysics_rough/sweep.py',
   'python/sphysics_rough/calibrate.py',
+  'python/sphysics_rough/export.py',
   subdir: 'sphysics_rough')
 
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')

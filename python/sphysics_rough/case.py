@@ -15,7 +15,7 @@ import sys
 import time
 from pathlib import Path
 
-from . import checkpoint, io, plotting, uniform_flow
+from . import checkpoint, export, io, plotting, uniform_flow
 from ._binding import SimulationError
 from .config import CaseConfig
 from .simulation import Simulation
@@ -268,6 +268,8 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
           f"{rate / 1e6:.2f} M particle-steps/s, {len(snaps)} snapshots")
     print("results: " + str(run_dir / "diagnostics.h5") + ", " + str(run_dir / "snapshots"))
     print("figures: " + ", ".join(str(p) for p in figures if p.suffix == ".png"))
+    if len(snaps):
+        print(f"ParaView/VisIt: {export.write_xdmf(run_dir)} (XDMF reader)")
     return status
 
 
