@@ -142,7 +142,11 @@ def test_reference_laws_and_data():
     assert abs(reference.rough_log_law(0.022, 0.044, 0.022) - 8.5 * 0.044) < 1e-15
     assert abs(reference.log_wake_law(0.1, 0.044, 0.022, 0.1) - reference.rough_log_law(0.1, 0.044, 0.022)
                - 0.044 * 2 * 0.2 / 0.41) < 1e-12
-    assert abs(reference.nezu_intensity(0.0, 0.1, 0.05, "w") - 1.63 * 0.05) < 1e-15
+    # the flume literature's y is vertical: its vertical intensity v_rms/u* = 1.27 is this package's w
+    # (z vertical), its lateral w_rms/u* = 1.63 this package's v
+    assert abs(reference.nezu_intensity(0.0, 0.1, 0.05, "w") - 1.27 * 0.05) < 1e-15
+    assert abs(reference.nezu_intensity(0.0, 0.1, 0.05, "v") - 1.63 * 0.05) < 1e-15
+    assert abs(reference.nezu_intensity(0.0, 0.1, 0.05, "u") - 2.30 * 0.05) < 1e-15
     assert reference.reynolds_stress_linear(0.1, 0.1, 0.05) == 0.0
     xi = np.array([0.01, 0.5, 1.0])
     lm = reference.mixing_length_nezu_rodi(xi * 0.1, 0.1)

@@ -7,8 +7,10 @@ vertical y and the lateral z. Functions here take the height above the datum.)
 - Rough-bed log law, kappa = 0.41, C = 8.5: U/u* = (1/kappa) ln(y/ks) + C
   (Nikuradse 1933; Nezu & Nakagawa 1993, Turbulence in Open-Channel Flows, ch. 4).
 - Log-wake law: + (2 Pi / kappa) sin^2(pi y / 2h), Pi ~ 0.2 (Coles 1956; Nezu & Rodi 1986).
-- Turbulence intensities: u_rms/u* = 2.30 exp(-y/h), v_rms/u* = 1.27 exp(-y/h) (lateral),
-  w_rms/u* = 1.63 exp(-y/h) (vertical) (Nezu 1977; Nezu & Nakagawa 1993, eq. 4.16).
+- Turbulence intensities (Nezu 1977; Nezu & Nakagawa 1993, eq. 4.16), in the literature's axes
+  (y vertical, z lateral): u_rms/u* = 2.30 exp(-y/h), v_rms/u* = 1.27 exp(-y/h) (VERTICAL),
+  w_rms/u* = 1.63 exp(-y/h) (lateral). In this package's axes (z vertical, y lateral) the vertical
+  component w has D = 1.27 and the lateral v has D = 1.63 (NEZU_INTENSITY; pinned in a test).
 - Reynolds shear stress of uniform flow: -<u'w'>/u*^2 = 1 - y/h.
 - Mixing length: l_m/h = kappa xi sqrt(1 - xi) / (1 + pi Pi xi sin(pi xi)), xi = y/h
   (Nezu & Rodi 1986, J. Hydraul. Eng. 112(5) 335-355).
@@ -30,7 +32,9 @@ import pandas as pd
 KAPPA = 0.41
 C_ROUGH = 8.5
 WAKE_PI = 0.2
-NEZU_INTENSITY = {"u": 2.30, "v": 1.27, "w": 1.63}   # D_i in u_i,rms / u* = D_i exp(-y/h)
+# D_i in u_i,rms / u* = D_i exp(-y/h), keyed by this package's velocity names: u streamwise,
+# v lateral (the literature's w: 1.63), w vertical (the literature's v: 1.27)
+NEZU_INTENSITY = {"u": 2.30, "v": 1.63, "w": 1.27}
 CORRELATION_CONVENTION = "W(r) = exp(-r^2 / (2 sigma^2)) cos(2 pi r / L0) (Horoshenkov et al. 2013)"
 
 
@@ -46,8 +50,8 @@ def log_wake_law(y, u_star: float, ks: float, depth: float, wake: float = WAKE_P
 
 
 def nezu_intensity(y, depth: float, u_star: float, component: str = "u") -> np.ndarray:
-    """Nezu (1977) turbulence intensity of component "u" (streamwise), "v" (lateral) or "w"
-    (vertical): D exp(-y/h) u*."""
+    """Nezu (1977) turbulence intensity of component "u" (streamwise, D = 2.30), "v" (lateral,
+    1.63) or "w" (vertical, 1.27), this package's axes: D exp(-y/h) u*."""
     if component not in NEZU_INTENSITY:
         raise ValueError(f"component = {component!r} is not allowed: must be one of u, v, w")
     return NEZU_INTENSITY[component] * np.exp(-np.asarray(y, dtype=float) / depth) * u_star
