@@ -11,18 +11,31 @@
 !> surface, judged by the kernel-weighted centroid of the neighbours, |sum_j W_ij r_ji| / sum_j W_ij:
 !> unlike sum_j V_j W_ij it does not depend on the particle volumes being right. Measured on the
 !> channel: below 0.013 h in the interior (90th percentile, disordered), 0.2 h on the surface row.
-!> Gather form (bitwise thread-independent).
+!> Gather form (bitwise thread-independent); specialised per dimension and kernel like sph_forces.
 module sph_density_relaxation
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
-  use sph_neighbours, only: grid_t, grid_near_seam, grid_image
+  use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
+  use sph_options, only: kernel_cubic, kernel_wendland
   implicit none
   private
   public :: density_relax, lattice_kernel_sum
 
   !> centroid offsets (in h) below which the support counts as full, and above which as truncated
   real(wp), parameter :: offset_full = 0.02_wp, offset_cut = 0.05_wp
+
+  interface
+    !> The relaxed densities into rwork(1:n), specialised per dimension and kernel (generated from
+    !> sph_density_relax_body.inc: sph_density_relaxation_specialised.f90); ierr = 1 where none is.
+    module subroutine density_relax_dispatch(p, g, ker, rate, s0, ierr)
+      type(particles_t), intent(inout) :: p
+      type(grid_t), intent(in) :: g
+      type(kernel_t), intent(in) :: ker
+      real(wp), intent(in) :: rate, s0
+      integer, intent(out) :: ierr
+    end subroutine density_relax_dispatch
+  end interface
 
 contains
 
@@ -50,51 +63,17 @@ contains
   end function lattice_kernel_sum
 
   !> One relaxation step of length dt with time scale tau (> 0); s0 from lattice_kernel_sum.
-  subroutine density_relax(p, g, ker, dt, tau, s0)
+  !> ierr = 1: no routine is specialised for this dimension and kernel.
+  subroutine density_relax(p, g, ker, dt, tau, s0, ierr)
     type(particles_t), intent(inout) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: dt, tau, s0
-    integer :: i, j, k, image, k_lo, k_hi, d
-    real(wp) :: xi(3), dr(3), sgn(3), cen(3), period(3), inv_period(3), r2, w, f, w0
-    real(wp) :: rho_sum, w_sum, offset, weight, rate
-    logical :: seam_i
-    d = p%dim
-    period(1:d) = g%period(1:d)
-    inv_period(1:d) = g%inv_period(1:d)
-    rate = min(dt / tau, 1.0_wp)
-    w0 = ker%w0
+    integer, intent(out) :: ierr
+    integer :: i
     ! new densities into rwork first: every particle sees the same configuration
-    !$omp parallel do default(none) schedule(static, 32) &
-    !$omp   shared(p, g, ker, d, period, inv_period, rate, s0, w0) &
-    !$omp   private(i, j, k, image, k_lo, k_hi, xi, dr, sgn, cen, r2, w, f, rho_sum, w_sum, offset, weight, seam_i)
-    do i = 1, p%n
-      p%rwork(i) = p%rho(i)
-      if (p%kind(i) /= kind_fluid) cycle
-      seam_i = grid_near_seam(g, p%pos(:, i))
-      rho_sum = p%mass(i) * w0
-      w_sum = w0
-      cen = 0.0_wp
-      do image = 1, merge(2, 1, g%nnb_m(i) > 0)
-        call grid_image(g, i, p%pos(:, i), image, xi, sgn, k_lo, k_hi)
-        do k = k_lo, k_hi
-          j = g%nbr(k, i)
-          dr(1:d) = p%pos(:, j) - xi(1:d)
-          if (seam_i) dr(1:d) = dr(1:d) - period(1:d) * anint(dr(1:d) * inv_period(1:d))
-          r2 = sum(dr(1:d)**2)
-          if (r2 >= ker%support2) cycle
-          call kernel_eval(ker, sqrt(r2), w, f)
-          rho_sum = rho_sum + p%mass(j) * w
-          w_sum = w_sum + w
-          ! a mirror image's vector is reflected back into i's frame
-          cen(1:d) = cen(1:d) + w * sgn(1:d) * dr(1:d)
-        end do
-      end do
-      offset = sqrt(sum(cen(1:d)**2)) / (w_sum * ker%h)
-      weight = min(max((offset_cut - offset) / (offset_cut - offset_full), 0.0_wp), 1.0_wp)
-      p%rwork(i) = p%rho(i) + weight * rate * (rho_sum / s0 - p%rho(i))
-    end do
-    !$omp end parallel do
+    call density_relax_dispatch(p, g, ker, min(dt / tau, 1.0_wp), s0, ierr)
+    if (ierr /= 0) return
     !$omp parallel do default(none) shared(p) private(i)
     do i = 1, p%n
       p%rho(i) = p%rwork(i)

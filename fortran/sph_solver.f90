@@ -367,7 +367,10 @@ contains
       call lap(s, phase_neighbours, t)
       if (verlet_synced(s)) call save_density(s%particles)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
-                         s%relax_s0)
+                         s%relax_s0, ierr)
+      if (ierr /= 0) then
+        call no_specialisation('density relaxation', errmsg); return
+      end if
       if (verlet_synced(s)) call carry_density_change(s%particles)
       call eos_update(s%eos, s%particles)
       call lap(s, phase_density_relax, t)
