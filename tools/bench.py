@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 import sphysics_rough as sr
+from sphysics_rough.case import EVALUATIONS_PER_STEP
 
 UPSTREAM_PARTICLE_STEPS_PER_S = {0.03: 586e3, 0.015: 507e3}
 CASE = Path(__file__).resolve().parents[1] / "cases" / "dambreak.toml"
@@ -68,7 +69,6 @@ VARIANTS = {
              "bed.drag_cd": 0.0, "bed.wall_drag_cd": 0.0},
     "verlet": {"time.integrator": "verlet"},
 }
-EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
 
 
 def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: int, start_run: str | None,

@@ -76,12 +76,14 @@ def _parse_value(text: str):
 
 
 # measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
-# probes) with 2 threads on this project's 2-vCPU machine kind, particle-steps/s, at the case's
-# h / dx: 2D condition 8 at dx 5 mm 1.41 M (the README's main job end to end, 182 s), 3D half
-# width at dx 10 mm 0.24 M (docs/performance.md, 2026-12-15). The cost of a particle-step grows
-# with the neighbours in the support, (h / dx)^dim.
-EXPECTED_RATE = {2: 1.4e6, 3: 0.24e6}
+# probes) with 2 threads on this project's 2-vCPU machine kind, in particle force evaluations per
+# second at the case's h / dx: 2D condition 8 at dx 5 mm 2.8 M (1.41 M particle-steps/s with the
+# predictor-corrector's two evaluations per step, the README's main job end to end), 3D half width
+# at dx 10 mm 0.48 M (docs/performance.md, 2026-12-15). The cost of an evaluation grows with the
+# neighbours in the support, (h / dx)^dim.
+EXPECTED_EVALUATION_RATE = {2: 2.8e6, 3: 0.48e6}
 EXPECTED_RATE_H_OVER_DX = {2: 0.92 * math.sqrt(2), 3: 0.92 * math.sqrt(3)}
+EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
 
 
 def expected_cost(cfg: CaseConfig, n_particles: int, until: float | None = None) -> str:
@@ -92,7 +94,8 @@ def expected_cost(cfg: CaseConfig, n_particles: int, until: float | None = None)
     dt = cfg.time.cfl * min(cfg.h / (1.1 * cfg.c0), math.sqrt(cfg.h / max(gmax, 1e-9))) if cfg.time.variable_dt \
         else cfg.time.dt
     steps = (cfg.time.end_time if until is None else until) / dt
-    rate = EXPECTED_RATE[cfg.dim] * (EXPECTED_RATE_H_OVER_DX[cfg.dim] * cfg.geometry.dx / cfg.h) ** cfg.dim
+    rate = (EXPECTED_EVALUATION_RATE[cfg.dim] / EVALUATIONS_PER_STEP[cfg.time.integrator]
+            * (EXPECTED_RATE_H_OVER_DX[cfg.dim] * cfg.geometry.dx / cfg.h) ** cfg.dim)
     wall = n_particles * steps / rate
     return (f"expected cost: {n_particles} particles x ~{steps:,.0f} steps (dt ~ {dt:.2g} s) = "
             f"{n_particles * steps / 1e6:,.0f} M particle-steps, ~{wall / 60:.1f} min on 2 cores")
