@@ -21,8 +21,8 @@ usage: python tools/bench.py --case condition8 [--dim 3] [--from RUN] [--variant
 (RUN/checkpoint.h5; the variant's physics on that particle state), so the timing sees the
 developed flow (frequent neighbour-list rebuilds) rather than the lattice start. Variants:
 default (the case as it is), bare (symmetric pressure, artificial viscosity 0.1, no shifting,
-delta-SPH, density relaxation or drag: the bare pair loop), verlet (the case with the
-one-evaluation Verlet step). Prints M particle-steps/s, M particle force evaluations/s and
+delta-SPH, density relaxation or drag: the bare pair loop), verlet (the case with upstream's
+one-evaluation Verlet step), verlet_sync (Verlet with its corrections on both histories). Prints M particle-steps/s, M particle force evaluations/s and
 the share of each phase of the step (the core's timers, sph_timers). The steps are timed in
 --chunks parts: M_particle_steps_per_s is the best part (least disturbed by other load on a shared
 machine), median_M the median.
@@ -68,6 +68,7 @@ VARIANTS = {
              "physics.shifting": 0.0, "physics.density_diffusion": 0.0, "physics.density_relaxation": 0.0,
              "bed.drag_cd": 0.0, "bed.wall_drag_cd": 0.0},
     "verlet": {"time.integrator": "verlet"},
+    "verlet_sync": {"time.integrator": "verlet", "time.verlet_sync": True},
 }
 
 

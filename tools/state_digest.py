@@ -29,6 +29,7 @@ SCENES = {
     "channel_modified_sps_no_shift": ("condition8", True, None, {"physics.shifting": 0.0}),
     "condition8": ("condition8", False, None, {}),
     "condition8_3d": ("condition8", False, 3, {}),
+    "condition8_verlet_sync": ("condition8", False, None, {"time.integrator": "verlet", "time.verlet_sync": True}),
 }
 
 
