@@ -30,6 +30,8 @@ module sph_solver
 
   !> steps between two density relaxations (sph_density_relaxation)
   integer, parameter :: relax_interval = 10
+  !> the largest nu dt / h^2 of a synchronised Verlet step (docs/performance.md)
+  real(wp), parameter :: verlet_viscous_number = 0.02_wp
 
   !> Everything a run needs; options and particles are filled from Python before solver_setup.
   type solver_t
@@ -424,7 +426,13 @@ contains
     t = wall_seconds()
     dt_next = dt
     if (s%opt%variable_dt == 1) then
-      dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
+      if (verlet_synced(s)) then
+        ! a leap-frog step amplifies diffusion (measured: blow-up at nu dt / h^2 = 0.125); the
+        ! synchronised Verlet keeps nu dt / h^2 below verlet_viscous_number
+        dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, verlet_viscous_number)
+      else
+        dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
+      end if
       dt_next = dt
     end if
     euler = mod(s%step + 1, s%opt%verlet_euler_every) == 0 .or. (s%step == 0 .and. s%opt%verlet_first_euler == 1)

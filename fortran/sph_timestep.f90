@@ -12,9 +12,12 @@ module sph_timestep
 contains
 
   !> The stable time step for the current rates of the fluid particles.
-  function timestep_limit(p, h, cfl, nu0) result(dt)
+  !> viscous_number: the largest nu dt / h^2 (default 0.125, explicit diffusion; a leap-frog step
+  !> needs less, sph_solver).
+  function timestep_limit(p, h, cfl, nu0, viscous_number) result(dt)
     type(particles_t), intent(in) :: p
     real(wp), intent(in) :: h, cfl, nu0
+    real(wp), intent(in), optional :: viscous_number
     real(wp) :: dt
     real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv
     integer :: i
@@ -34,7 +37,13 @@ contains
     if (acc_max2 > 0.0_wp) dt_f = sqrt(h / sqrt(acc_max2))
     dt_cv = h / (c_max + h * visc_max)
     dt = cfl * min(dt_f, dt_cv)
-    if (nu0 > 0.0_wp) dt = min(dt, 0.125_wp * h * h / nu0)
+    if (nu0 > 0.0_wp) then
+      if (present(viscous_number)) then
+        dt = min(dt, viscous_number * h * h / nu0)
+      else
+        dt = min(dt, 0.125_wp * h * h / nu0)
+      end if
+    end if
   end function timestep_limit
 
 end module sph_timestep

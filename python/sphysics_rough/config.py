@@ -26,6 +26,8 @@ except ModuleNotFoundError:  # pragma: no cover
 GRAVITY = 9.81
 #: the largest run the validation accepts (fluid particles; memory is about 1 kB per particle in 3D)
 MAX_PARTICLES = 5e7
+#: the largest CFL number of the synchronised Verlet step (stability edges, docs/performance.md)
+VERLET_SYNC_MAX_CFL = 0.25
 #: c0 must be at least this multiple of the largest initial speed of a rough channel (Mach <= 0.1)
 MACH_FACTOR = 10.0
 
@@ -374,6 +376,10 @@ class CaseConfig:
             section.validate_fields()
         self.probes.validate_probes(self.dim)
         g, ph, t = self.geometry, self.physics, self.time
+        if t.integrator == "verlet" and t.verlet_sync and t.cfl > VERLET_SYNC_MAX_CFL:
+            raise ValueError(f"time.cfl = {t.cfl!r} is out of range for the synchronised Verlet step "
+                             f"(time.verlet_sync): must be <= {VERLET_SYNC_MAX_CFL} (measured: blow-up from 0.3 "
+                             f"on); the predictor-corrector takes up to 0.5")
         if len(ph.gravity) != self.dim:
             raise ValueError(f"physics.gravity = {ph.gravity!r} must have dim = {self.dim} components")
         if ph.slope > 0 and any(abs(c) > 0 for c in ph.gravity[:-1]):

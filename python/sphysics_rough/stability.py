@@ -40,8 +40,12 @@ class Edge:
 
     @property
     def label(self) -> str:
-        return f"{self.parameter}={self.value}"
+        tag = "[verlet_sync]" if self.extra.get("time.verlet_sync") else ""
+        return f"{self.parameter}={self.value}{tag}"
 
+
+#: the synchronised Verlet step (one force evaluation per step), whose limits differ
+VERLET_SYNC = {"time.integrator": "verlet", "time.verlet_sync": True}
 
 #: every edge: the ends of each swept range and the first values beyond them
 EDGES = [
@@ -49,6 +53,8 @@ EDGES = [
     Edge("time.cfl", 0.5, "stable", note="largest allowed CFL"),
     Edge("time.cfl", 0.51, "rejected", "time.cfl"),
     Edge("time.cfl", 1.0, "rejected", "time.cfl", note="was allowed: blew up at t = 0.82 s"),
+    Edge("time.cfl", 0.25, "stable", extra=VERLET_SYNC, note="largest CFL of the synchronised Verlet step"),
+    Edge("time.cfl", 0.26, "rejected", "time.cfl", extra=VERLET_SYNC, note="blew up from 0.3 on"),
     Edge("physics.sound_speed_coefficient", 5.0, "stable", extra={"physics.c0": 0.0},
          note="c0 = coefficient sqrt(g h_swl) = 5.8 m/s"),
     Edge("physics.sound_speed_coefficient", 500.0, "stable", extra={"physics.c0": 0.0}),
@@ -87,6 +93,8 @@ EDGES = [
     Edge("physics.nu0", 1e-6, "stable", note="water"),
     Edge("physics.nu0", 1e-3, "stable"),
     Edge("physics.nu0", 1.0, "stable", note="largest allowed"),
+    Edge("physics.nu0", 1.0, "stable", extra=VERLET_SYNC,
+         note="leap-frog: blew up with nu dt/h^2 = 0.125, stable with the Verlet limit 0.02"),
     Edge("physics.nu0", 0.0, "rejected", "physics.nu0", note="SPS needs a molecular viscosity"),
     Edge("physics.nu0", 1.1, "rejected", "physics.nu0"),
 ]
