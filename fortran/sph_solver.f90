@@ -12,7 +12,7 @@ module sph_solver
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final, &
                              integrator_verlet_update
-  use sph_timestep, only: timestep_limit
+  use sph_timestep, only: timestep_limit, explicit_viscous_number
   use sph_turbulence, only: sps_update, sps_strain_magnitude
   use sph_roughness, only: roughness_t, roughness_apply
   use sph_shifting, only: shifting_setup, shifting_move
@@ -426,13 +426,10 @@ contains
     t = wall_seconds()
     dt_next = dt
     if (s%opt%variable_dt == 1) then
-      if (verlet_synced(s)) then
-        ! a leap-frog step amplifies diffusion (measured: blow-up at nu dt / h^2 = 0.125); the
-        ! synchronised Verlet keeps nu dt / h^2 below verlet_viscous_number
-        dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, verlet_viscous_number)
-      else
-        dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
-      end if
+      ! a leap-frog step amplifies diffusion (measured: blow-up at nu dt / h^2 = 0.125); the
+      ! synchronised Verlet keeps nu dt / h^2 below verlet_viscous_number (upstream's keeps 0.125)
+      dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, &
+                          merge(verlet_viscous_number, explicit_viscous_number, verlet_synced(s)))
       dt_next = dt
     end if
     euler = mod(s%step + 1, s%opt%verlet_euler_every) == 0 .or. (s%step == 0 .and. s%opt%verlet_first_euler == 1)

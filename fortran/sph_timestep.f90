@@ -7,19 +7,22 @@ module sph_timestep
   use sph_particles, only: particles_t, kind_fluid
   implicit none
   private
-  public :: timestep_limit
+  public :: timestep_limit, explicit_viscous_number
+
+  !> the largest nu dt / h^2 of an explicit viscous step
+  real(wp), parameter :: explicit_viscous_number = 0.125_wp
 
 contains
 
   !> The stable time step for the current rates of the fluid particles.
-  !> viscous_number: the largest nu dt / h^2 (default 0.125, explicit diffusion; a leap-frog step
+  !> viscous_number: the largest nu dt / h^2 (default explicit_viscous_number; a leap-frog step
   !> needs less, sph_solver).
   function timestep_limit(p, h, cfl, nu0, viscous_number) result(dt)
     type(particles_t), intent(in) :: p
     real(wp), intent(in) :: h, cfl, nu0
     real(wp), intent(in), optional :: viscous_number
     real(wp) :: dt
-    real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv
+    real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv, vn
     integer :: i
 
     acc_max2 = 0.0_wp
@@ -37,13 +40,9 @@ contains
     if (acc_max2 > 0.0_wp) dt_f = sqrt(h / sqrt(acc_max2))
     dt_cv = h / (c_max + h * visc_max)
     dt = cfl * min(dt_f, dt_cv)
-    if (nu0 > 0.0_wp) then
-      if (present(viscous_number)) then
-        dt = min(dt, viscous_number * h * h / nu0)
-      else
-        dt = min(dt, 0.125_wp * h * h / nu0)
-      end if
-    end if
+    vn = explicit_viscous_number
+    if (present(viscous_number)) vn = viscous_number
+    if (nu0 > 0.0_wp) dt = min(dt, vn * h * h / nu0)
   end function timestep_limit
 
 end module sph_timestep

@@ -18,7 +18,7 @@ module sph_turbulence
   use sph_particles, only: particles_t, kind_fluid
   implicit none
   private
-  public :: sps_update, sps_strain_magnitude, sps_eddy_viscosity, mixing_length
+  public :: sps_update, sps_strain_magnitude, mixing_length
 
   real(wp), parameter :: kappa = 0.41_wp
 
@@ -35,19 +35,11 @@ contains
     lm = depth * kappa * xi * sqrt(1.0_wp - xi) / (1.0_wp + pi * wake * xi * sin(pi * xi))
   end function mixing_length
 
-  !> Eddy viscosity and SPS stress of every fluid particle from the velocity gradient of the
-  !> evaluation just made (the standard SPS, no neighbours needed): used by the next evaluation.
-  subroutine sps_update(p, opt)
-    type(particles_t), intent(inout) :: p
-    type(options_t), intent(in) :: opt
-    call sps_strain_magnitude(p)
-    call sps_eddy_viscosity(p, opt)
-  end subroutine sps_update
 
-  !> Eddy viscosity and SPS stress of every fluid particle from its velocity gradient, |S| in
-  !> rwork(1:n) (sps_strain_magnitude) and, for the modified SPS, the kernel average of |S| in
-  !> rwork(n+1:2n) (the gather pass, sph_gather).
-  subroutine sps_eddy_viscosity(p, opt)
+  !> Eddy viscosity and SPS stress of every fluid particle from the velocity gradient of the
+  !> evaluation just made, used by the next evaluation; the modified SPS's mixing-length part takes
+  !> the kernel average of |S| that the pair loop left in rwork(n+1:2n) (sph_rates_body.inc).
+  subroutine sps_update(p, opt)
     type(particles_t), intent(inout) :: p
     type(options_t), intent(in) :: opt
     integer :: i, a, b, d, trace_dim
@@ -107,9 +99,9 @@ contains
       p%sps_tau(1:d * d, i) = p%sps_tau(1:d * d, i) / p%rho(i)
     end do
     !$omp end parallel do
-  end subroutine sps_eddy_viscosity
+  end subroutine sps_update
 
-  !> rwork(i) = |S| of particle i.
+  !> rwork(i) = |S| of particle i (the modified SPS averages it in the next pair loop).
   subroutine sps_strain_magnitude(p)
     type(particles_t), intent(inout) :: p
     integer :: i, a, b, d

@@ -4,7 +4,7 @@ Options as upstream Case1 (Wendland, predictor-corrector, artificial viscosity 0
 boundaries, body-centred lattice, h = 0.92 sqrt(2) dx, c0 = 10 sqrt(g 2 m)) with a fixed
 dt = 1e-4 s, at dx = 0.03 and 0.015 m, with 1 and 2 OpenMP threads, every configuration in
 this one process so the numbers compare. Baseline: upstream SPHysics 2D v2.2 measured on this
-machine kind (shared/reference/sphysics2d/README.md: 586 k and 507 k particle-steps/s on one
+machine kind (upstream's own timing output, measured by this project: 586 k and 507 k particle-steps/s on one
 core at dx = 0.03 and 0.015, Case1 with MLS filter and variable dt).
 
 usage: python tools/bench.py [--steps N] [--dx 0.03 0.015] [--threads 1 2] [--no-slip] [--start T]

@@ -236,7 +236,7 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
             print(f"{run_dir}: the run is complete at t = {t_ckpt:g} s (until = {until:g} s); "
                   f"give --until T with T > {t_ckpt:g} to extend it")
             return 0
-        sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, expected_name=expected)
+        sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, ckpt=ckpt)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

@@ -194,17 +194,19 @@ def check_case_name(ckpt: dict, expected_name: str, run_dir: str | Path) -> None
 
 
 def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict | None = None,
-           expected_name: str | None = None):
+           expected_name: str | None = None, ckpt: dict | None = None):
     """A Simulation continuing the run in ``run_dir`` from its checkpoint, with the folder
     cleaned of everything written after it. Returns (simulation, schedule).
 
     Everything is checked before anything in the folder is touched: the checkpoint must read, be
     of case ``expected_name`` (when given) and take the overrides, which may change only how the
-    run is checkpointed (time.checkpoint_every)."""
+    run is checkpointed (time.checkpoint_every). ``ckpt``: the checkpoint already read
+    (read_checkpoint), so that a caller that looked at it first does not read it twice."""
     from .simulation import Simulation
 
     run_dir = Path(run_dir)
-    ckpt = read_checkpoint(checkpoint_path(run_dir))
+    if ckpt is None:
+        ckpt = read_checkpoint(checkpoint_path(run_dir))
     cfg = config_of(ckpt)
     if expected_name is not None:
         check_case_name(ckpt, expected_name, run_dir)
