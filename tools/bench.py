@@ -67,8 +67,10 @@ VARIANTS = {
     "bare": {"physics.pressure_gradient": "symmetric", "physics.viscosity": "artificial", "physics.alpha": 0.1,
              "physics.shifting": 0.0, "physics.density_diffusion": 0.0, "physics.density_relaxation": 0.0,
              "bed.drag_cd": 0.0, "bed.wall_drag_cd": 0.0},
-    "verlet": {"time.integrator": "verlet"},
+    "verlet": {"time.integrator": "verlet", "time.verlet_sync": False},
     "verlet_sync": {"time.integrator": "verlet", "time.verlet_sync": True},
+    # the condition cases' integrator before 2026-12-16 (two force evaluations per step)
+    "predictor_corrector": {"time.integrator": "predictor_corrector", "time.verlet_sync": False},
 }
 
 

@@ -4,7 +4,8 @@ usage: python tools/condition_table.py RUN_DIR [RUN_DIR ...] [--markdown] [--fig
 
 Prints (or writes as a Markdown table) the condition, particles, simulated time, the averaging
 window, simulated against measured bulk velocity (Table 3.1), u* from the momentum balance against
-sqrt(g h S), and when the run became steady; --figure draws simulated against measured U with
+sqrt(g h S), the change of U across the window by its trend, the steadiness verdict of the
+window (sphysics_rough.uniform_flow.verdict) and when the run became steady; --figure draws simulated against measured U with
 the 1:1 line and a +-10 % band. Used for the table and figure in docs/conditions.md.
 """
 from __future__ import annotations
@@ -37,6 +38,8 @@ def run_row(run: Path) -> dict:
         "U_error_%": round(100 * s["bulk_u_error"], 1),
         "u*_total": round(s["u_star_total"], 4),
         "sqrt(ghS)": round(s["u_star_uniform"], 4),
+        "U_change_%": round(100 * s["window_change"], 1),
+        "steady_over_window": "yes" if s["steady"] else "no",
         "steady_since_s": None if steady is None else round(steady, 1),
     }
 

@@ -19,6 +19,9 @@ Choices, the same for every condition (edit here, re-run, commit the case files)
   Density diffusion (delta-SPH 0.1) on top: it slows the decay that remains in long 2D runs.
   Density relaxation towards the particle spacing (time scale 0.5 s) where the kernel support is
   full: the shift does not tie density to spacing, and without it the column inflates.
+- Time step: Verlet with its corrections synchronised (time.verlet_sync), one force evaluation per
+  step, cfl 0.2 (it is stable to 0.25): at the same cfl it is closer to the converged answer than the
+  predictor-corrector, in 0.6 x the time (docs/performance.md).
 - SPS momentum term in eddy-viscosity form (nu0 + nu_t in the pair term; docs/turbulence.md).
 - Probes (sphysics_rough.probes, 100 Hz, ADV volume 6 mm x 6 mm, wave probes low-passed at 10 Hz
   like the flume's): a vertical ADV profile at the centreline x = L/2 at the heights of the source
@@ -28,7 +31,7 @@ Choices, the same for every condition (edit here, re-run, commit the case files)
   separations up to 175 mm (< L/2 of the periodic reach). The 3d preset adds the lateral line at 12 mm
   from the wall to the centreline every 10 mm, and a lateral line of eight wave probes.
 
-usage: python tools/make_condition_cases.py
+usage: python tools/make_condition_cases.py [--check]
 """
 from __future__ import annotations
 
@@ -95,7 +98,11 @@ measured_ks = {ks:g}
 measured_q = {q:g}
 
 [time]
-integrator = "predictor_corrector"
+# one force evaluation per step, the corrections applied to both Verlet histories (docs/performance.md,
+# condition 8, 20 s: U moves 0.3 % from cfl 0.2 to 0.1; the predictor-corrector at cfl 0.2 is 5 % below
+# its own cfl 0.05 answer)
+integrator = "verlet"
+verlet_sync = true
 variable_dt = true
 dt = 1.0e-4
 cfl = 0.2
@@ -168,9 +175,10 @@ def probe_fields(condition: int, depth: float) -> dict:
 
 
 
-def main() -> None:
+def main(check: bool = False) -> int:
     with open(REPO / "data" / "flume_conditions.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
+    stale = []
     for r in rows:
         c = int(r["condition"])
         u = float(r["mean_velocity_m_s"])
@@ -180,9 +188,21 @@ def main() -> None:
                                ks=float(r["hydraulic_roughness_ks_mm"]) / 1000.0,
                                q=float(r["flow_rate_m3_s"]), c0=14.0 * u, note=note,
                                **probe_fields(c, float(r["depth_mm"]) / 1000.0))
-        (REPO / "cases" / f"condition{c}.toml").write_text(text)
+        path = REPO / "cases" / f"condition{c}.toml"
+        if check:
+            if not path.is_file() or path.read_text() != text:
+                print(f"cases/condition{c}.toml differs from the generator's output: run tools/make_condition_cases.py")
+                stale.append(path)
+            continue
+        path.write_text(text)
         print("wrote", f"cases/condition{c}.toml")
+    return 1 if stale else 0
 
 
 if __name__ == "__main__":
-    main()
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--check", action="store_true",
+                    help="write nothing; exit 1 if a case file differs from what the generator would write")
+    args = ap.parse_args()
+    sys.exit(main(check=args.check))

@@ -20,16 +20,19 @@ from sphysics_rough.case import load_case
 
 UPSTREAM_CHANNEL = {"physics.viscosity": "sps", "physics.pressure_gradient": "symmetric", "physics.shifting": 0.0,
                     "physics.density_relaxation": 0.0, "physics.sps_form": "stress"}
+# the condition cases' integrator before 2026-12-16: the scenes that pin it keep their digests
+PREDICTOR_CORRECTOR = {"time.integrator": "predictor_corrector", "time.verlet_sync": False}
 SCENES = {
     "dambreak": ("dambreak", True, None, {}),
     "dambreak3d": ("dambreak3d", True, None, {}),
     "poiseuille": ("poiseuille", True, None, {}),
     "still_water": ("still_water", True, None, {}),
-    "channel_standard_sps": ("condition8", True, None, UPSTREAM_CHANNEL),
-    "channel_modified_sps_no_shift": ("condition8", True, None, {"physics.shifting": 0.0}),
-    "condition8": ("condition8", False, None, {}),
+    "channel_standard_sps": ("condition8", True, None, {**UPSTREAM_CHANNEL, **PREDICTOR_CORRECTOR}),
+    "channel_modified_sps_no_shift": ("condition8", True, None, {"physics.shifting": 0.0, **PREDICTOR_CORRECTOR}),
+    "condition8_pc": ("condition8", False, None, PREDICTOR_CORRECTOR),
+    "condition8_3d_pc": ("condition8", False, 3, PREDICTOR_CORRECTOR),
+    "condition8": ("condition8", False, None, {}),        # the default: synchronised Verlet
     "condition8_3d": ("condition8", False, 3, {}),
-    "condition8_verlet_sync": ("condition8", False, None, {"time.integrator": "verlet", "time.verlet_sync": True}),
 }
 
 

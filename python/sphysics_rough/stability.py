@@ -40,19 +40,22 @@ class Edge:
 
     @property
     def label(self) -> str:
-        tag = "[verlet_sync]" if self.extra.get("time.verlet_sync") else ""
+        tag = {"predictor_corrector": "[predictor_corrector]"}.get(self.extra.get("time.integrator"), "")
+        tag = "[verlet_sync]" if self.extra.get("time.verlet_sync") else tag
         return f"{self.parameter}={self.value}{tag}"
 
 
-#: the synchronised Verlet step (one force evaluation per step), whose limits differ
+#: the synchronised Verlet step (one force evaluation per step; the condition cases' default
+#: since 2026-12-16), and the predictor-corrector, whose limits differ
 VERLET_SYNC = {"time.integrator": "verlet", "time.verlet_sync": True}
+PREDICTOR_CORRECTOR = {"time.integrator": "predictor_corrector", "time.verlet_sync": False}
 
 #: every edge: the ends of each swept range and the first values beyond them
 EDGES = [
     Edge("time.cfl", 0.02, "stable", note="small CFL (the step budget ends the run)"),
-    Edge("time.cfl", 0.5, "stable", note="largest allowed CFL"),
-    Edge("time.cfl", 0.51, "rejected", "time.cfl"),
-    Edge("time.cfl", 1.0, "rejected", "time.cfl", note="was allowed: blew up at t = 0.82 s"),
+    Edge("time.cfl", 0.5, "stable", extra=PREDICTOR_CORRECTOR, note="largest CFL of the predictor-corrector"),
+    Edge("time.cfl", 0.51, "rejected", "time.cfl", extra=PREDICTOR_CORRECTOR),
+    Edge("time.cfl", 1.0, "rejected", "time.cfl", extra=PREDICTOR_CORRECTOR, note="was allowed: blew up at t = 0.82 s"),
     Edge("time.cfl", 0.25, "stable", extra=VERLET_SYNC, note="largest CFL of the synchronised Verlet step"),
     Edge("time.cfl", 0.26, "rejected", "time.cfl", extra=VERLET_SYNC, note="blew up from 0.3 on"),
     Edge("physics.sound_speed_coefficient", 5.0, "stable", extra={"physics.c0": 0.0},
@@ -92,7 +95,7 @@ EDGES = [
     Edge("geometry.dx", 1e-5, "rejected", "geometry.dx", note="was allowed: 2.8e8 particles"),
     Edge("physics.nu0", 1e-6, "stable", note="water"),
     Edge("physics.nu0", 1e-3, "stable"),
-    Edge("physics.nu0", 1.0, "stable", note="largest allowed"),
+    Edge("physics.nu0", 1.0, "stable", extra=PREDICTOR_CORRECTOR, note="largest allowed (predictor-corrector)"),
     Edge("physics.nu0", 1.0, "stable", extra=VERLET_SYNC,
          note="leap-frog: blew up with nu dt/h^2 = 0.125, stable with the Verlet limit 0.02"),
     Edge("physics.nu0", 0.0, "rejected", "physics.nu0", note="SPS needs a molecular viscosity"),
