@@ -129,6 +129,8 @@ py.install_sources(
   'python/sphysics_rough/sweep.py',
   'python/sphysics_rough/calibrate.py',
   'python/sphysics_rough/export.py',
+  'python/sphysics_rough/cli.py',
+  'python/sphysics_rough/resources.py',
   subdir: 'sphysics_rough')
 
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')

@@ -132,9 +132,18 @@ contains
       return
     end if
     g%ncell = product(g%nc(1:opt%dim))
-    allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n), g%fluid_count(g%ncell), g%fluid_near(g%ncell))
-    g%max_nb = max_nb_initial(opt%dim)
-    allocate(g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n))
+    allocate(g%cell_start(g%ncell + 1), g%cell_of(n), g%order(n), g%fluid_count(g%ncell), g%fluid_near(g%ncell), &
+             stat=ierr)
+    if (ierr == 0) then
+      g%max_nb = max_nb_initial(opt%dim)
+      allocate(g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n), stat=ierr)
+    end if
+    if (ierr /= 0) then
+      ierr = 1
+      write (errmsg, '(a,i0,a,i0,a)') 'out of memory: the neighbour grid (', g%ncell, ' cells) and list for ', n, &
+        ' particles do not fit (use a larger geometry.dx or a smaller domain)'
+      return
+    end if
     g%nnb_m = 0
     g%sym_axis = opt%symmetry_axis
     if (g%sym_axis > 0) g%sym_coord = opt%domain_max(g%sym_axis)

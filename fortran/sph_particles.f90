@@ -45,10 +45,11 @@ module sph_particles
 contains
 
   !> Allocates every array for n particles in dim dimensions and zeroes them.
-  subroutine particles_alloc(p, dim, n)
+  subroutine particles_alloc(p, dim, n, stat)
     type(particles_t), intent(inout) :: p
     integer, intent(in) :: dim, n
-    integer :: i
+    integer, intent(out) :: stat   !< 0, or the allocator's code when memory ran out (nothing allocated then)
+    integer :: i, st(3)
 
     p%dim = dim
     p%n = n
@@ -56,12 +57,23 @@ contains
         p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%vel_grad, p%sps_tau, p%nu_t, p%visc_rate, &
         p%pos_start, p%vel_start, p%rho_start, &
         p%rwork, p%iwork, p%shift)
+    ! stat=: running out of memory is an error the caller reports, not an abort of the process
     allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
-             p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%nu_t(n))
-    p%vel_grad = 0; p%sps_tau = 0; p%nu_t = 0
+             p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%nu_t(n), stat=st(1))
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
-             p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n))
-    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n))
+             p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n), stat=st(2))
+    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n), stat=st(3))
+    stat = maxval(abs(st))
+    if (stat /= 0) then
+      if (allocated(p%pos)) deallocate(p%pos, p%vel, p%acc, p%xsph, p%vel_visc, p%pos_start, p%vel_start, &
+                                       p%vel_grad, p%sps_tau, p%nu_t)
+      if (allocated(p%rho)) deallocate(p%rho, p%mass, p%press, p%sound, p%p_over_rho2, p%drho, p%visc_rate, &
+                                       p%rho_start, p%rwork)
+      if (allocated(p%kind)) deallocate(p%kind, p%id, p%iwork, p%shift)
+      p%n = 0
+      return
+    end if
+    p%vel_grad = 0; p%sps_tau = 0; p%nu_t = 0
     p%pos = 0; p%vel = 0; p%acc = 0; p%xsph = 0; p%vel_visc = 0; p%pos_start = 0; p%vel_start = 0
     p%rho = 0; p%mass = 0; p%press = 0; p%sound = 0; p%p_over_rho2 = 0; p%drho = 0
     p%visc_rate = 0; p%rho_start = 0; p%rwork = 0

@@ -68,7 +68,13 @@ contains
     if (n < 1 .or. n > 200000000) then
       ierr = 1; write (errmsg, '(a,i0,a)') 'invalid particle count n = ', n, ': must lie in [1, 2e8]'; return
     end if
-    call particles_alloc(s%particles, dim, n)
+    call particles_alloc(s%particles, dim, n, ierr)
+    if (ierr /= 0) then
+      ierr = 1
+      write (errmsg, '(a,i0,a,i0,a)') 'out of memory: the particle arrays for n = ', n, ' particles in ', dim, &
+        'D do not fit (use a larger geometry.dx or a smaller box)'
+      return
+    end if
     s%opt%dim = dim
     s%ready = 0
   end subroutine solver_resize

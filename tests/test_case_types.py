@@ -1,5 +1,5 @@
 """Strict case types and a case file that always reads back: a boolean must be a TOML
-boolean, a count an integer, and any name or description survives case.toml."""
+boolean, a count an integer, any description survives case.toml, and a name names a folder."""
 import pytest
 
 from sphysics_rough.config import CaseConfig
@@ -35,12 +35,21 @@ def test_dim_must_be_the_integer_2_or_3(dim):
 
 
 @pytest.mark.parametrize("text", ['say "hi"', "back\\slash", "tab\there", "line\nbreak", "ünïcode", "del\x7f"])
-def test_any_name_and_description_read_back_from_case_toml(text):
+def test_any_description_reads_back_from_case_toml(text):
+    """(A name must be able to name a run folder: it is refused below, not escaped.)"""
     cfg = base()
     data = cfg.to_dict()
-    data["name"], data["description"] = text, text
+    data["description"] = text
     cfg = CaseConfig.from_dict(data)
     import tomllib
     back = CaseConfig.from_dict(tomllib.loads(cfg.to_toml()))
-    assert back.name == text and back.description == text
+    assert back.description == text
     assert back.to_toml() == cfg.to_toml()
+
+
+@pytest.mark.parametrize("name", ["", "a/b", "../up", "-x", "a b", 'q"uote', "x" * 101])
+def test_a_name_that_cannot_name_a_run_folder_is_refused(name):
+    data = base().to_dict()
+    data["name"] = name
+    with pytest.raises(ValueError, match="name = .* is not allowed"):
+        CaseConfig.from_dict(data).validate()

@@ -61,7 +61,8 @@ def assert_same_probe_files(path_a: Path, path_b: Path):
     assert len(a["step"]) > 0 and np.all(np.diff(b["step"]) > 0), "probe samples have duplicates"
     for name in a:
         assert a[name].shape == b[name].shape, f"probes {name}: {a[name].shape} vs {b[name].shape}"
-        assert np.array_equal(a[name], b[name], equal_nan=True), f"probes {name} differ"
+        nan_ok = a[name].dtype.kind in "fc"   # (the axis names are strings)
+        assert np.array_equal(a[name], b[name], equal_nan=nan_ok), f"probes {name} differ"
 
 
 CASES = {

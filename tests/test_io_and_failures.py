@@ -21,7 +21,7 @@ def test_outputs_are_complete_hdf5_readable_into_pandas(tmp_path):
     assert snaps.time.iloc[-1] == pytest.approx(0.03, abs=cfg.time.dt)
     first = io.read_snapshot(snaps.path.iloc[0])
     assert isinstance(first, pd.DataFrame)
-    assert list(first.columns) == ["x", "z", "u", "w", "rho", "p", "mass", "kind"]
+    assert list(first.columns) == ["x", "z", "u", "w", "rho", "p", "mass", "kind", "div_r", "free_surface"]
     # rows are in original particle order, whatever the core's cell sorting did
     assert np.array_equal(first[["x", "z"]].to_numpy(), initial[["x", "z"]].to_numpy())
     last = io.read_snapshot(snaps.path.iloc[-1])

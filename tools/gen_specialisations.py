@@ -84,7 +84,13 @@ def _wrap(line: str, width: int = 130) -> str:
 
 
 def main() -> None:
-    table_path, outdir, outputs = Path(sys.argv[1]), Path(sys.argv[2]), sys.argv[3:]
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
+    ap.add_argument("table", type=Path, help="the specialisation table (fortran/specialisations.toml)")
+    ap.add_argument("outdir", type=Path, help="folder for the generated *_specialised.f90 files")
+    ap.add_argument("outputs", nargs="*", help="the file names meson expects (checked against the table)")
+    args = ap.parse_args()
+    table_path, outdir, outputs = args.table, args.outdir, args.outputs
     table = tomllib.loads(table_path.read_text(encoding="utf-8"))
     axes, families = table["axes"], table["family"]
     written = set()

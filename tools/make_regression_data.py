@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import lzma
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -73,6 +72,10 @@ def main(ref: Path) -> None:
 
 
 if __name__ == "__main__":
-    if len(sys.argv) != 2:
-        raise SystemExit(__doc__)
-    main(Path(sys.argv[1]))
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("reference", type=Path, help="folder of upstream SPHysics 2D reference runs (one per configuration)")
+    args = ap.parse_args()
+    if not args.reference.is_dir():
+        ap.error(f"reference folder {args.reference} does not exist")
+    main(args.reference)

@@ -28,6 +28,17 @@ def _api():
     return _core.sph_api
 
 
+class _OwnedArray:
+    """Exposes a Fortran array through the array interface while holding its solver: a numpy
+    view made from it has this object as its base, so the solver outlives every view."""
+
+    __slots__ = ("__array_interface__", "_array", "_owner")
+
+    def __init__(self, array: np.ndarray, owner: "CoreSolver") -> None:
+        self.__array_interface__ = array.__array_interface__
+        self._array, self._owner = array, owner
+
+
 class CoreSolver:
     """Owns one Fortran solver_t; the Python object keeps it (and its views) alive."""
 
@@ -39,8 +50,9 @@ class CoreSolver:
         _api().api_resize(self._s, int(dim), int(n))
 
     def view(self, name: str) -> np.ndarray:
-        """Zero-copy numpy view of a particle array (vectors are (dim, n))."""
-        return getattr(self._s.particles, name)
+        """Zero-copy numpy view of a particle array (vectors are (dim, n)). The view keeps this
+        solver alive: memory it points to is never freed (or reused by another solver) under it."""
+        return np.asarray(_OwnedArray(getattr(self._s.particles, name), self))
 
     @property
     def options(self):

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
+from scipy import optimize, signal
 
 from .io import AXIS_NAMES, VELOCITY_NAMES
 from .probes import ProbeData
@@ -119,23 +120,15 @@ def fit_log_law(height, u, *, fit_offset: bool = True, height_range: tuple[float
         return float(np.sum(res * res)), a, b
 
     d = 0.0
-    if fit_offset:
+    if fit_offset:   # a grid brackets the best offset, scipy's bounded Brent search refines it
         lo = -0.999 * y.min()
         hi = max(y.max(), 1e-6)
         grid = lo + (hi - lo) * np.linspace(0.0, 1.0, 201) ** 2
-        sse = np.array([regression(g)[0] for g in grid])
-        k = int(np.argmin(sse))
-        a_, b_ = grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]
-        phi = 0.5 * (np.sqrt(5.0) - 1.0)
-        for _ in range(100):   # golden-section refinement of the bracketing grid cells
-            c_, d_ = b_ - phi * (b_ - a_), a_ + phi * (b_ - a_)
-            if regression(c_)[0] < regression(d_)[0]:
-                b_ = d_
-            else:
-                a_ = c_
-            if b_ - a_ < 1e-12 * max(1.0, abs(a_)):
-                break
-        d = 0.5 * (a_ + b_)
+        k = int(np.argmin([regression(g)[0] for g in grid]))
+        found = optimize.minimize_scalar(lambda g: regression(g)[0], method="bounded",
+                                         bounds=(grid[max(k - 1, 0)], grid[min(k + 1, len(grid) - 1)]),
+                                         options={"xatol": 1e-12})
+        d = float(found.x)
     sse, a, b = regression(d)
     u_star = KAPPA * a
     ks = float(np.exp(KAPPA * C_ROUGH - b / a)) if a != 0 else float("nan")
@@ -182,20 +175,45 @@ def bed_shear_reynolds(stats: pd.DataFrame, datum: float, height: float = 0.012,
 
 
 def bed_shear_total(profile: pd.DataFrame, depth: float, *, nu: float = 1.0e-6, rho: float = 1000.0,
-                    fit_range: tuple[float, float] = (0.2, 0.9)) -> dict:
-    """The total shear stress tau(y) = rho (-<u'w'> + nu dU/dz) of a profile (columns height, uw,
-    u_mean), fitted by a straight line over ``fit_range`` of y/h and extrapolated to the datum:
-    tau_0 and u* = sqrt(tau_0 / rho); also the fitted slope. In uniform flow tau = tau_0 (1 - y/h)."""
+                    nu_t=None, fit_range: tuple[float, float] = (0.2, 0.9)) -> dict:
+    """The total shear stress of a profile (columns height, uw, u_mean) and its parts, per unit
+    density: resolved -<u'w'>, modelled nu_t dU/dz (the mean-flow part of the SPS stress; ``nu_t``
+    at the profile's heights, zero when not given) and viscous nu dU/dz. Each part is fitted by a
+    straight line over ``fit_range`` of y/h and extrapolated to the datum (uniform flow:
+    tau = tau_0 (1 - y/h)); the fits add up to the total's. Returns tau_0 [Pa], u* = sqrt(tau_0 / rho),
+    the slope, tau_0 of each part ("parts") and the profiles ("table": height, resolved, modelled,
+    viscous, total, in m2/s2)."""
     y = profile.height.to_numpy()
     dudz = np.gradient(profile.u_mean.to_numpy(), y) if len(y) > 1 else np.zeros_like(y)
-    tau = rho * (profile.uw.to_numpy() + nu * dudz)
-    keep = (y >= fit_range[0] * depth) & (y <= fit_range[1] * depth) & np.isfinite(tau)
+    nut = np.zeros_like(y) if nu_t is None else np.nan_to_num(np.asarray(nu_t, dtype=float))
+    table = pd.DataFrame({"height": y, "resolved": profile.uw.to_numpy(), "modelled": nut * dudz,
+                          "viscous": nu * dudz})
+    table["total"] = table.resolved + table.modelled + table.viscous
+    keep = (y >= fit_range[0] * depth) & (y <= fit_range[1] * depth) & np.isfinite(table.total.to_numpy())
     if keep.sum() < 2:
         raise ValueError(f"bed_shear_total needs at least 2 probes within y/h in {fit_range}, got {int(keep.sum())}")
-    slope, tau0 = np.polyfit(y[keep], tau[keep], 1)
+    fits = {k: np.polyfit(y[keep], table[k].to_numpy()[keep], 1) for k in ("resolved", "modelled", "viscous", "total")}
+    slope, tau0 = rho * fits["total"]
     return {"tau_0": float(tau0), "u_star": float(np.sqrt(tau0 / rho)) if tau0 > 0 else float("nan"),
-            "slope": float(slope),
-            "points": int(keep.sum())}
+            "slope": float(slope), "points": int(keep.sum()),
+            "parts": {k: float(rho * fits[k][1]) for k in ("resolved", "modelled", "viscous")}, "table": table}
+
+
+def bed_shear_noise(data: ProbeData, datum: float, blocks: int = 4, **kwargs) -> pd.DataFrame:
+    """The standard error of the Reynolds bed shear stress at each horizontal position, from the
+    scatter of ``blocks`` consecutive sub-windows of the samples (batch means): columns x, (y,),
+    tau_b_se [Pa]. A lateral undulation smaller than about twice this is noise."""
+    edges = np.linspace(float(data.time[0]), float(data.time[-1]) + 1e-9, blocks + 1)
+    parts = [bed_shear_reynolds(velocity_statistics(data.between(a, b), detrend=True), datum, **kwargs)
+             for a, b in zip(edges[:-1], edges[1:])]
+    parts = [p for p in parts if len(p)]
+    if len(parts) < 2 or len({len(p) for p in parts}) > 1:
+        return pd.DataFrame()
+    keys = [c for c in ("x", "y") if c in parts[0]]
+    taus = np.stack([p.tau_b.to_numpy() for p in parts])
+    out = parts[0][keys].copy()
+    out["tau_b_se"] = taus.std(axis=0, ddof=1) / np.sqrt(len(parts))
+    return out
 
 
 # -- wave probes -------------------------------------------------------------------------------
@@ -236,24 +254,15 @@ def uniform_series(time, values, dt: float | None = None) -> tuple[np.ndarray, n
 
 
 def elevation_spectrum(time, eta, segments: int = 8) -> tuple[np.ndarray, np.ndarray]:
-    """One-sided power spectral density [m^2/Hz] of each column of eta (m, k) by Welch's method
-    (Hann windows, half overlap, ``segments`` of them), after putting the samples on a uniform grid."""
+    """One-sided power spectral density [unit^2/Hz] of each column of eta (m, k) by Welch's method
+    (scipy.signal.welch: Hann windows, half overlap, about ``segments`` of them, each segment's mean
+    removed), after putting the samples on a uniform grid. Also used for velocity series."""
     t, x = uniform_series(time, eta)
     dt = t[1] - t[0]
     n = len(t)
-    nseg = max(1, int(segments))
-    length = max(8, int(2 * n / (nseg + 1)))
-    length = min(length, n)
-    step = max(1, length // 2)
-    starts = np.arange(0, n - length + 1, step)
-    window = np.hanning(length)
-    scale = 1.0 / (np.sum(window ** 2) / dt)
-    idx = starts[:, None] + np.arange(length)[None, :]
-    seg = x[idx] - x[idx].mean(axis=1, keepdims=True)           # (segments, length, k)
-    spec = np.abs(np.fft.rfft(seg * window[None, :, None], axis=1)) ** 2 * scale
-    psd = spec.mean(axis=0)
-    psd[1:-1] *= 2.0
-    return np.fft.rfftfreq(length, dt), psd
+    length = min(n, max(8, int(2 * n / (max(1, int(segments)) + 1))))
+    return signal.welch(x, fs=1.0 / dt, window="hann", nperseg=length, noverlap=length // 2,
+                        detrend="constant", axis=0)
 
 
 def spatial_correlation(data: ProbeData, t_from: float | None = None, lowpassed: bool = True,
@@ -286,7 +295,7 @@ def correlation_model(r, sigma: float, l0: float) -> np.ndarray:
 
 def fit_correlation(r, w) -> dict:
     """sigma and L0 of W(r) = exp(-r^2 / (2 sigma^2)) cos(2 pi r / L0) fitted to correlation
-    points (least squares: a grid search, then Levenberg-Marquardt). sigma and L0 are kept within
+    points (least squares: a grid search, then scipy.optimize.least_squares within the bounds). sigma and L0 are kept within
     [0.3 r_min, 10 r_max] and [2 r_min, 40 r_max] of the separations r > 0; "bounded" names a parameter
     that ended on its bound (a scale the probe array does not resolve). Returns sigma, L0, rmse,
     bounded and the convention."""
@@ -304,35 +313,15 @@ def fit_correlation(r, w) -> dict:
     model = correlation_model(r[None, None, :], sig_grid[:, None, None], l0_grid[None, :, None])
     sse = np.sum((model - w) ** 2, axis=2)
     a, b = np.unravel_index(int(np.argmin(sse)), sse.shape)
-    p = np.log([sig_grid[a], l0_grid[b]])   # log parameters keep them positive
-    lo = np.log([sig_grid[0], l0_grid[0]])
+    lo = np.log([sig_grid[0], l0_grid[0]])   # log parameters keep them positive
     hi = np.log([sig_grid[-1], l0_grid[-1]])
-    lam = 1e-3
-
-    def residual(q):
-        return correlation_model(r, np.exp(q[0]), np.exp(q[1])) - w
-
-    res = residual(p)
-    for _ in range(200):
-        s, l0 = np.exp(p)
-        e = np.exp(-r ** 2 / (2 * s ** 2))
-        c = np.cos(2 * np.pi * r / l0)
-        jac = np.stack([e * c * r ** 2 / s ** 2,                                # d/d ln sigma
-                        e * np.sin(2 * np.pi * r / l0) * 2 * np.pi * r / l0], axis=1)   # d/d ln L0
-        g = jac.T @ jac
-        step = np.linalg.solve(g + lam * np.diag(np.diag(g) + 1e-30), -jac.T @ res)
-        step = np.clip(p + step, lo, hi) - p
-        trial = residual(p + step)
-        if trial @ trial < res @ res:
-            p, res, lam = p + step, trial, lam * 0.3
-            if np.max(np.abs(step)) < 1e-12:
-                break
-        else:
-            lam *= 10.0
-            if lam > 1e12:
-                break
+    # the grid's best point starts scipy's bounded trust-region least squares
+    fit = optimize.least_squares(lambda q: correlation_model(r, np.exp(q[0]), np.exp(q[1])) - w,
+                                 np.clip(np.log([sig_grid[a], l0_grid[b]]), lo, hi), bounds=(lo, hi),
+                                 method="trf", xtol=1e-12, ftol=1e-12)
+    p, res = fit.x, fit.fun
     sigma, l0 = np.exp(p)
-    bounded = [name for name, k in (("sigma", 0), ("L0", 1)) if p[k] <= lo[k] + 1e-9 or p[k] >= hi[k] - 1e-9]
+    bounded = [name for name, k in (("sigma", 0), ("L0", 1)) if p[k] <= lo[k] + 1e-6 or p[k] >= hi[k] - 1e-6]
     return {"sigma": float(sigma), "L0": float(l0), "rmse": float(np.sqrt(res @ res / len(r))),
             "points": int(len(r)), "bounded": bounded, "convention": CORRELATION_CONVENTION}
 

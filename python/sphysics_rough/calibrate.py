@@ -31,8 +31,7 @@ from typing import Callable, Sequence
 import numpy as np
 import pandas as pd
 
-from . import io
-from .case import _parse_value
+from . import cli, io
 from .sweep import build_parser, dask_client, resolve_name, sweep, write_table_files
 
 # Table 3.1: condition 4 is decelerating, not uniform (data/flume_conditions.csv, usable = no)
@@ -178,16 +177,15 @@ def calibrate(conditions: Sequence[int] = DEFAULT_CALIBRATION, param: str = "bed
               "calibration_conditions": conditions, "predicted_conditions": list(predict),
               "range": [lo, hi], "points": points, "rounds": rounds,
               "evaluated": {str(k): v for k, v in seen.items()}, "at_range_edge": best in (_clean(lo), _clean(hi))}
-    io.atomic_text(out / "calibration.json", json.dumps(choice, indent=1) + "\n")
+    io.write_json(out / "calibration.json", choice, indent=1)
     _plot_objective(objective, param, best, metric, out / "objective")
     return {"choice": choice, "objective": objective, "predictions": predictions}
 
 
 def _plot_objective(objective: pd.DataFrame, param: str, best: float, metric: str, path: Path) -> None:
     from . import plotting
-    import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 3.8))
+    fig, ax = plotting.subplots(figsize=(5.5, 3.8))
     ok = objective[np.isfinite(objective.objective)]
     ax.plot(ok[param], ok.objective, "o-", label="evaluated")
     failed = objective[~np.isfinite(objective.objective)]
@@ -230,14 +228,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an override for every run (repeatable)")
     args = ap.parse_args(argv)
+    for flag, value in (("--threads", args.threads), ("--workers", args.workers), ("--points", args.points),
+                        ("--rounds", args.rounds)):
+        if value is not None and value < 1:
+            ap.error(f"{flag} {value} is out of range: must be an integer >= 1")
     try:
         lo, hi = _parse_range(args.range)
-        fixed = {}
-        for item in args.set:
-            if "=" not in item:
-                raise ValueError(f"--set expects KEY=VALUE, got {item!r}")
-            key, value = item.split("=", 1)
-            fixed[key.strip()] = _parse_value(value.strip())
+        fixed = cli.parse_overrides(args.set)
         result = calibrate(
             _parse_conditions(args.conditions, "--conditions"), args.param, lo, hi,
             predict=_parse_conditions(args.predict, "--predict") if args.predict else None,

@@ -9,13 +9,15 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
-from . import checkpoint, export, io, plotting, uniform_flow
+from . import checkpoint, cli, export, io, plotting, probes, resources, uniform_flow
 from ._binding import SimulationError
 from .config import CaseConfig
 from .simulation import Simulation
@@ -61,20 +63,6 @@ def load_case(name: str, quick: bool = False, overrides: dict | None = None, pre
     return cfg
 
 
-def _parse_value(text: str):
-    low = text.lower()
-    if low in ("true", "false"):
-        return low == "true"
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    if text.startswith("[") and text.endswith("]"):
-        return [_parse_value(t.strip()) for t in text[1:-1].split(",") if t.strip()]
-    return text
-
-
 # measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
 # probes) with 2 threads on this project's 2-vCPU machine kind, in particle force evaluations per
 # second at the case's h / dx: 2D condition 8 at dx 5 mm 2.8 M (1.41 M particle-steps/s with the
@@ -111,26 +99,48 @@ def make_figures(cfg: CaseConfig, run_dir: Path, sim: Simulation) -> list[Path]:
     if cfg.geometry.type == "dambreak":
         g = cfg.geometry
         out += plotting.plot_dambreak_front(diag, g.column_length, g.fill_depth, g.length, run_dir / "front")
+    t_avg = 0.5 * float(diag.time.iloc[-1])   # one averaging window for the summary and the report
     if cfg.geometry.type == "rough_channel" and len(diag) > 2:
-        t_avg = 0.5 * float(diag.time.iloc[-1])
         profile = uniform_flow.mean_velocity_profile(run_dir, cfg, t_from=t_avg)
         io.atomic_text(run_dir / "velocity_profile.csv", profile.to_csv(index=False))
         out += plotting.plot_uniform_flow(profile, diag, cfg, run_dir / "velocity_profile", average_from=t_avg)
         summ = uniform_flow.summary(cfg, diag, average_from=t_avg)
         summ.update(particles=sim.n_particles, steps=sim.step, simulated_s=sim.time)
-        io.atomic_text(run_dir / "summary.json", json.dumps(summ, indent=2) + "\n")
-        steady = summ["steady_since_s"]
-        print(f"uniform flow: U = {summ['bulk_u_sim']:.4f} m/s (measured {summ['bulk_u_measured']:g}, "
-              f"error {100 * summ['bulk_u_error']:+.1f} %), u*_total = {summ['u_star_total']:.4f} m/s "
-              f"(sqrt(ghS) = {summ['u_star_uniform']:.4f}, measured {summ['u_star_measured']:g}); "
-              + (f"steady since t = {steady:g} s" if steady is not None else "not yet steady"))
+        io.write_json(run_dir / "summary.json", summ)
+        print(f"uniform flow: U = {summ['bulk_u_sim']:.4f} m/s (Table 3.1 U {summ['bulk_u_measured']:g}, "
+              f"error {100 * summ['bulk_u_error']:+.1f} %; its Q/(B h) {summ['q_over_bh_measured']:.3g}), "
+              f"u*_total = {summ['u_star_total']:.4f} m/s (sqrt(ghS) = {summ['u_star_uniform']:.4f}, "
+              f"measured {summ['u_star_measured']:g}); {summ['verdict']}")
     if sim.probes is not None and (run_dir / "probes.h5").is_file():
         from . import report
         sim.probes.close()   # the run is over: the report reads the finished file
         if report.has_enough_samples(run_dir):
-            out += report.write_report(run_dir)
+            data_from = float(report.read_probes(run_dir).time[0])
+            out += report.write_report(run_dir, t_from=max(t_avg, data_from))
             print("instrument report: " + str(run_dir / "report.md"))
     return out
+
+
+def _check_run_dir(run_dir: Path) -> None:
+    """--out must be a folder this user can write (or one that can be created)."""
+    if run_dir.exists() and not run_dir.is_dir():
+        raise ValueError(f"--out {run_dir} is a file, not a folder: choose a folder for the run")
+    probe = run_dir
+    while not probe.exists():
+        probe = probe.parent
+    if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
+        raise ValueError(f"--out {run_dir}: {probe} is not writable by this user: choose another folder")
+
+
+def case_list() -> str:
+    """The packaged cases, one line each: name, dims, presets, description."""
+    lines = [f"{'case':14s} {'dims':5s} {'presets (--preset)':26s} description"]
+    for name, path in available_cases().items():
+        cfg = CaseConfig.from_toml(path)
+        dims = sorted({cfg.dim} | {int(t["dim"]) for t in cfg.presets.values() if isinstance(t, dict) and "dim" in t})
+        presets = ", ".join(cfg.presets) + (" (and --quick)" if cfg.quick else "")
+        lines.append(f"{name:14s} {','.join(map(str, dims)):5s} {presets or '-':26s} {cfg.description}")
+    return "\n".join(lines)
 
 
 def _check_flags(ap: argparse.ArgumentParser, args) -> None:
@@ -146,18 +156,18 @@ def _check_flags(ap: argparse.ArgumentParser, args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case", description="Run an SPH case.")
+    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case",
+                                 description="Run an SPH case: a packaged one by name (see --list) or a case .toml; "
+                                             "continue a stopped or finished run with --resume RUN_DIR.")
+    cli.add_version(ap)
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
-    ap.add_argument("--list", action="store_true", help="list the available cases and exit")
-    ap.add_argument("--quick", action="store_true", help="the coarse, short variant of the case")
-    ap.add_argument("--preset", default=None, help="a named variant of the case (e.g. accurate)")
-    ap.add_argument("--dim", type=int, default=None, choices=(2, 3), help="run the case's 2D or 3D variant")
-    ap.add_argument("--out", type=Path, default=None, help="run folder (default runs/NAME[-quick])")
+    ap.add_argument("--list", action="store_true", help="list the available cases, their presets and dims, and exit")
+    cli.add_variant_options(ap)
+    ap.add_argument("--out", type=Path, default=None, help="run folder (default runs/NAME[-PRESET][-quick])")
     ap.add_argument("--until", type=float, default=None, help="simulated end time [s]")
     ap.add_argument("--output-every", type=float, default=None, help="snapshot interval [s]")
     ap.add_argument("--threads", type=int, default=None, help="OpenMP threads")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a case parameter, e.g. --set geometry.dx=0.02 (repeatable)")
+    cli.add_set_option(ap)
     ap.add_argument("--no-progress", action="store_true", help="no progress bar")
     ap.add_argument("--overwrite", action="store_true",
                     help="replace the outputs of an earlier run in the run folder (default: refuse)")
@@ -167,33 +177,53 @@ def main(argv: list[str] | None = None) -> int:
                     help="wall seconds between checkpoints (0: at every output; default time.checkpoint_every)")
     args = ap.parse_args(argv)
     _check_flags(ap, args)
-    if args.resume is not None and args.name and not args.list:
-        return _main_resume(ap, args)
-
     if args.list:
-        for name, path in available_cases().items():
-            cfg = CaseConfig.from_toml(path)
-            print(f"{name:14s} {cfg.description}")
+        print(case_list())
         return 0
+    if args.resume is not None:
+        return _main_resume(ap, args)
     if not args.name:
         ap.error("a case name is required (or --list)")
     overrides = {}
     if args.checkpoint_every is not None:
         overrides["time.checkpoint_every"] = args.checkpoint_every
-    for item in args.set:
-        if "=" not in item:
-            ap.error(f"--set expects KEY=VALUE, got {item!r}")
-        key, value = item.split("=", 1)
-        overrides[key.strip()] = _parse_value(value.strip())
     try:
-        cfg = load_case(args.name, quick=args.quick, overrides=overrides, preset=args.preset, dim=args.dim)
+        overrides.update(cli.parse_overrides(args.set))
+    except ValueError as exc:
+        ap.error(str(exc))
+    try:
+        cfg = load_case(args.name, quick=bool(args.quick), overrides=overrides, preset=args.preset, dim=args.dim)
         tag = "".join(f"-{t}" for t in (args.preset, f"{args.dim}d" if args.dim else None,
                                          "quick" if args.quick else None) if t)
         run_dir = args.out or Path("runs") / (cfg.name + tag)
+        _check_run_dir(run_dir)
+        est = resources.check_memory(cfg)
+        print(f"{cfg.name}: about {est['particles']:,.0f} particles, {est['bytes'] / 2**20:,.0f} MiB "
+              f"(estimated before allocating)")
         sim = Simulation(cfg, threads=args.threads)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    lock = _lock_or_none(run_dir)   # held from the first file removed to the last one written
+    if lock is None:
+        return 2
+    with lock:
+        return _start_run(args, cfg, sim, run_dir)
+
+
+def _lock_or_none(run_dir: Path) -> contextlib.ExitStack | None:
+    """The run folder's lock, held by the returned stack; None (the reason printed) when another
+    run holds it."""
+    stack = contextlib.ExitStack()
+    try:
+        stack.enter_context(io.run_lock(run_dir))
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return None
+    return stack
+
+
+def _start_run(args, cfg: CaseConfig, sim: Simulation, run_dir: Path) -> int:
     old = sorted((run_dir / "snapshots").glob("snap_*.h5")) if (run_dir / "snapshots").is_dir() else []
     if old and not args.overwrite:
         hint = (f", or continue it with --resume {run_dir}" if checkpoint.checkpoint_path(run_dir).is_file()
@@ -209,7 +239,7 @@ def main(argv: list[str] | None = None) -> int:
           f"dx = {cfg.geometry.dx:g} m, h = {cfg.h:.4g} m, c0 = {cfg.c0:.3g} m/s -> {run_dir}")
     print(expected_cost(cfg, sim.n_particles, args.until))
     return _run_and_report(cfg, sim, run_dir, args, until=args.until, output_every=args.output_every,
-                           resume_hint=f"{args.name} --resume {run_dir}")
+                           resume_hint=f"--resume {run_dir}")
 
 
 def _main_resume(ap: argparse.ArgumentParser, args) -> int:
@@ -224,10 +254,10 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
     run_dir = args.resume
     overrides = {} if args.checkpoint_every is None else {"time.checkpoint_every": args.checkpoint_every}
     try:
-        expected = load_case(args.name).name
         # a finished run is reported before anything in its folder is touched
         ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(run_dir))
-        checkpoint.check_case_name(ckpt, expected, run_dir)
+        if args.name:   # optional: the checkpoint knows its case; a name given must match it
+            checkpoint.check_case_name(ckpt, load_case(args.name).name, run_dir)
         attrs = ckpt["attrs"]
         t_ckpt, until = float(attrs["time"]), float(attrs["until"]) if args.until is None else args.until
         if not math.isfinite(until):
@@ -236,16 +266,28 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
             print(f"{run_dir}: the run is complete at t = {t_ckpt:g} s (until = {until:g} s); "
                   f"give --until T with T > {t_ckpt:g} to extend it")
             return 0
-        sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, ckpt=ckpt)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    lock = _lock_or_none(run_dir)
+    if lock is None:
+        return 2
+    with lock:
+        try:
+            sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, ckpt=ckpt)
+        except ValueError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            return 2
+        return _continue_run(args, sim, schedule, run_dir, until)
+
+
+def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) -> int:
     cfg = sim.config
     output_every = schedule.output_every if args.output_every is None else args.output_every
     print(f"{cfg.name}: resuming {run_dir} at t = {sim.time:.6g} s, step {sim.step} "
           f"({sim.n_particles} particles) -> until t = {until:g} s")
     return _run_and_report(cfg, sim, run_dir, args, until=until, output_every=output_every,
-                           resume_hint=f"{args.name} --resume {run_dir}")
+                           resume_hint=f"--resume {run_dir}")
 
 
 def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, until, output_every,
@@ -263,8 +305,25 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
         print(f"run interrupted: {exc}\nresume with: python -m sphysics_rough.case {resume_hint}",
               file=sys.stderr)
         return checkpoint.exit_code(exc.signum)
+    except OSError as exc:   # disk full, a file-size or quota limit, the folder removed under the run
+        ckpt = checkpoint.checkpoint_path(run_dir)
+        print(f"run stopped: cannot write its outputs to {run_dir} ({exc.strerror or exc}); every file "
+              f"already there is complete" + (f"; after freeing space, resume with: python -m sphysics_rough.case "
+                                              f"{resume_hint}" if ckpt.is_file() else ""), file=sys.stderr)
+        if probes._BROKEN_FILES:
+            # HDF5 crashes the interpreter's clean-up when it closes a file whose writes failed;
+            # every other file is closed and complete, so end the process here
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(1)
+        return 1
     wall = time.perf_counter() - t0
-    figures = make_figures(cfg, run_dir, sim)
+    try:
+        figures = make_figures(cfg, run_dir, sim)
+    except OSError as exc:
+        print(f"error: the run finished, but its figures and reports could not be written to {run_dir} "
+              f"({exc.strerror or exc})", file=sys.stderr)
+        return 1
     snaps = io.list_snapshots(run_dir)
     rate = sim.n_particles * (sim.step - step0) / wall if wall > 0 else 0.0
     print(f"done: t = {sim.time:.4f} s, {sim.step} steps, wall {wall:.1f} s, "

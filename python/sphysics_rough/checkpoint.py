@@ -21,6 +21,7 @@ duplicates.
 """
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -32,9 +33,40 @@ from . import io, probes
 from .config import CaseConfig, tomllib
 
 CHECKPOINT_NAME = "checkpoint.h5"
-#: 2: adds the probe state (group "probes"); version 1 files are read for cases without probes
-FORMAT_VERSION = 2
-READABLE_VERSIONS = (1, 2)
+#: 2: adds the probe state (group "probes"); version 1 files are read for cases without probes.
+#: 3: a SHA-256 of every array (dataset attribute "sha256") and of the scalar attributes
+#: ("attrs_sha256"), verified on reading: a flipped byte is an error, not a silent resume.
+FORMAT_VERSION = 3
+READABLE_VERSIONS = (1, 2, 3)
+_HASHED_ATTRS = ("format_version", "case_toml", "dim", "n", "time", "step", "dt", "dt_last", "next_output",
+                 "output_every", "until", "wall_time")
+
+
+def _digest(array) -> str:
+    a = np.ascontiguousarray(array)
+    return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
+
+
+def _attrs_digest(attrs) -> str:
+    text = "\n".join(f"{k}={attrs[k]!r}" for k in _HASHED_ATTRS if k in attrs)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
+def _dataset(group, name: str, data) -> None:
+    ds = group.create_dataset(name, data=data)
+    ds.attrs["sha256"] = _digest(ds[()])
+
+
+def _checked(ds, path: Path):
+    """A dataset's values, verified against its stored SHA-256 (where the file has one)."""
+    data = ds[()]
+    want = ds.attrs.get("sha256")
+    if want is not None:
+        want = want.decode() if isinstance(want, bytes) else str(want)
+        if _digest(data) != want:
+            raise ValueError(f"checkpoint {path}: dataset {ds.name} fails its SHA-256 check: the file is "
+                             f"corrupted; resume from a copy, or start the run again")
+    return data
 
 #: Every per-particle array of particles_t except the permutation scratch (rwork, iwork).
 PARTICLE_ARRAYS = ("pos", "vel", "rho", "mass", "press", "sound", "p_over_rho2", "kind", "id", "acc",
@@ -80,24 +112,25 @@ def write_checkpoint(sim, path: str | Path, schedule: Schedule) -> Path:
         fh.attrs["dt_last"] = core.dt_last
         for key in ("next_output", "output_every", "until", "wall_time"):
             fh.attrs[key] = float(getattr(schedule, key))
+        fh.attrs["attrs_sha256"] = _attrs_digest({k: fh.attrs[k] for k in fh.attrs})
         grp = fh.create_group("particles")
         for name in PARTICLE_ARRAYS:
-            grp.create_dataset(name, data=np.asarray(core.view(name)))
+            _dataset(grp, name, np.asarray(core.view(name)))
         ref = core.neighbour_reference()
         if ref is not None:
-            fh.create_dataset("neighbour_reference", data=ref)
+            _dataset(fh, "neighbour_reference", ref)
         if sim.probes is not None:   # stores the pending samples first: the file then holds them all
             pstate = sim.probes.state()
             pgrp = fh.create_group("probes")
             pgrp.attrs["next_k"] = pstate["next_k"]
             pgrp.attrs["next_time"] = pstate["next_time"]
-            pgrp.create_dataset("fstate", data=pstate["fstate"])
-            pgrp.create_dataset("fstarted", data=pstate["fstarted"])
+            _dataset(pgrp, "fstate", pstate["fstate"])
+            _dataset(pgrp, "fstarted", pstate["fstarted"])
         diag = sim.diagnostics()
         dgrp = fh.create_group("diagnostics")
         dgrp.attrs["columns"] = list(diag.columns)
         for col in diag.columns:
-            dgrp.create_dataset(col, data=diag[col].to_numpy())
+            _dataset(dgrp, col, diag[col].to_numpy())
     return path
 
 
@@ -107,22 +140,39 @@ def read_checkpoint(path: str | Path) -> dict:
     if not path.is_file():
         raise ValueError(f"no checkpoint at {path}: a run writes one every time.checkpoint_every "
                          f"seconds of wall time, at the end and when interrupted")
-    with h5py.File(path, "r") as fh:
+    try:
+        fh = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"checkpoint {path} cannot be read (HDF5: {exc}): the file is damaged or not a "
+                         f"checkpoint") from None
+    with fh:
         version = int(fh.attrs.get("format_version", -1))
         if version not in READABLE_VERSIONS:
             raise ValueError(f"checkpoint {path} has format_version = {version}: this version reads "
                              f"{', '.join(map(str, READABLE_VERSIONS))}")
         attrs = {k: fh.attrs[k] for k in fh.attrs}
-        arrays = {name: fh["particles"][name][()] for name in PARTICLE_ARRAYS}
-        ref = fh["neighbour_reference"][()] if "neighbour_reference" in fh else None
+        if "attrs_sha256" in attrs:
+            want = attrs["attrs_sha256"]
+            if _attrs_digest(attrs) != (want.decode() if isinstance(want, bytes) else str(want)):
+                raise ValueError(f"checkpoint {path}: its attributes (time, step, case, ...) fail their SHA-256 "
+                                 f"check: the file is corrupted")
+        missing = [name for name in PARTICLE_ARRAYS if name not in fh.get("particles", {})]
+        if missing or "diagnostics" not in fh:
+            raise ValueError(f"checkpoint {path} is incomplete: no {', '.join(missing) or 'diagnostics'}")
+        arrays = {name: _checked(fh["particles"][name], path) for name in PARTICLE_ARRAYS}
+        n = int(attrs["n"])
+        short = [name for name, a in arrays.items() if a.shape[-1] != n]
+        if short:
+            raise ValueError(f"checkpoint {path}: arrays {', '.join(short)} do not hold n = {n} particles")
+        ref = _checked(fh["neighbour_reference"], path) if "neighbour_reference" in fh else None
         dgrp = fh["diagnostics"]
         cols = [c.decode() if isinstance(c, bytes) else str(c) for c in dgrp.attrs["columns"]]
-        diag = pd.DataFrame({c: dgrp[c][()] for c in cols})
+        diag = pd.DataFrame({c: _checked(dgrp[c], path) for c in cols})
         pstate = None
         if "probes" in fh:
             pg = fh["probes"]
             pstate = {"next_k": int(pg.attrs["next_k"]), "next_time": float(pg.attrs["next_time"]),
-                      "fstate": pg["fstate"][()], "fstarted": pg["fstarted"][()]}
+                      "fstate": _checked(pg["fstate"], path), "fstarted": _checked(pg["fstarted"], path)}
     toml = attrs["case_toml"]
     return {"attrs": attrs, "arrays": arrays, "neighbour_reference": ref, "diagnostics": diag,
             "case_toml": toml.decode() if isinstance(toml, bytes) else str(toml), "probes": pstate}
@@ -202,8 +252,6 @@ def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict |
     of case ``expected_name`` (when given) and take the overrides, which may change only how the
     run is checkpointed (time.checkpoint_every). ``ckpt``: the checkpoint already read
     (read_checkpoint), so that a caller that looked at it first does not read it twice."""
-    from .simulation import Simulation
-
     run_dir = Path(run_dir)
     if ckpt is None:
         ckpt = read_checkpoint(checkpoint_path(run_dir))
@@ -216,12 +264,19 @@ def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict |
         if bad:
             raise ValueError(f"cannot change {', '.join(bad)} when resuming: a resumed run continues the "
                              f"stored case (only {', '.join(sorted(allowed))} may change)")
+    with io.run_lock(run_dir):   # the cleanup below must not remove a running run's files
+        return _resume_locked(run_dir, cfg, ckpt, threads, overrides)
+
+
+def _resume_locked(run_dir: Path, cfg: CaseConfig, ckpt: dict, threads, overrides):
+    from .simulation import Simulation
     sim = Simulation(cfg, threads=threads)
     schedule = restore(sim, ckpt)
     if overrides:
         sim.config = cfg.with_overrides(overrides)
     clean_after(run_dir, int(ckpt["attrs"]["step"]))
-    io.write_diagnostics(run_dir / "diagnostics.h5", sim.diagnostics())
+    io.write_diagnostics(run_dir / "diagnostics.h5", sim.diagnostics(), dim=sim.config.dim,
+                         case_toml=sim.config.to_toml())
     return sim, schedule
 
 

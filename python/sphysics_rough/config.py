@@ -13,6 +13,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import math
+import re
 import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -372,6 +373,9 @@ class CaseConfig:
         for key in ("name", "description"):
             if not isinstance(getattr(self, key), str):
                 raise ValueError(f"{key} = {getattr(self, key)!r} must be a string")
+        if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}", self.name):
+            raise ValueError(f"name = {self.name!r} is not allowed: 1-100 letters, digits and _ . + - , starting "
+                             f"with a letter or digit (it names the run folder)")
         for section in (self.geometry, self.physics, self.time, self.bed, self.flow, self.probes):
             section.validate_fields()
         self.probes.validate_probes(self.dim)
@@ -481,6 +485,8 @@ class CaseConfig:
         if unknown:
             raise ValueError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
         dim = data.get("dim", 2)
+        if isinstance(dim, bool) or not isinstance(dim, int) or dim not in (2, 3):
+            raise ValueError(f"dim = {dim!r} is not allowed: must be 2 or 3 (an integer)")
         physics = dict(data.get("physics", {}))
         if "gravity" not in physics and dim in (2, 3):
             physics["gravity"] = [0.0] * (dim - 1) + [-GRAVITY]
@@ -500,8 +506,42 @@ class CaseConfig:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "CaseConfig":
-        with open(path, "rb") as fh:
-            return cls.from_dict(tomllib.load(fh))
+        """A case file, checked as a whole: it must parse, hold a [geometry] table with its type,
+        use only keys that apply to its geometry and dimension (or to a preset's dimension), and
+        its [quick] and [presets] tables must apply cleanly. Every error names the file."""
+        path = Path(path)
+        try:
+            with open(path, "rb") as fh:
+                data = tomllib.load(fh)
+        except FileNotFoundError:
+            raise ValueError(f"case file {path} does not exist") from None
+        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f"case file {path} is not valid TOML: {exc}") from None
+        except OSError as exc:
+            raise ValueError(f"case file {path} cannot be read: {exc.strerror or exc}") from None
+        try:
+            if not data:
+                raise ValueError("the file is empty: a case needs at least name and a [geometry] table with type")
+            geom = data.get("geometry")
+            if not isinstance(geom, dict) or "type" not in geom:
+                raise ValueError("no [geometry] table with type = "
+                                 f"{' / '.join(repr(g) for g in GEOMETRIES)}: every case needs one")
+            # a resolved case (case.toml of a run, written by to_toml) lists every parameter, those that
+            # do not apply included; only files written by hand are held to what applies
+            resolved = set(geom) == {f.name for f in dataclasses.fields(GeometryConfig)}
+            if not resolved:
+                _check_applicable(data)
+            cfg = cls.from_dict(data)
+            for name, table in [("quick", cfg.quick)] + [(f"presets.{k}", v) for k, v in cfg.presets.items()]:
+                if not isinstance(table, dict):
+                    raise ValueError(f"[{name}] must be a table of overrides, got {table!r}")
+                try:
+                    cfg._apply_table(table)
+                except ValueError as exc:
+                    raise ValueError(f"[{name}]: {exc}") from None
+            return cfg
+        except ValueError as exc:
+            raise ValueError(f"case file {path}: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -555,6 +595,49 @@ class CaseConfig:
             for k, v in dataclasses.asdict(self.probes).items():
                 lines.append(f"{k} = {_toml_value(v)}")
         return "\n".join(lines) + "\n"
+
+
+# keys of a case file that mean something only for some geometries or in 3D
+_ONLY_3D = {"geometry": ("width", "column_width", "periodic_y", "symmetry_y")}
+_ONLY_FOR = {
+    ("geometry", "column_length"): ("dambreak",), ("geometry", "column_width"): ("dambreak",),
+    ("geometry", "top_wall"): ("periodic_channel",), ("physics", "slope"): ("periodic_channel", "rough_channel"),
+    ("geometry", "periodic_y"): ("periodic_channel", "rough_channel"),
+    ("geometry", "symmetry_y"): ("periodic_channel", "rough_channel"),
+}
+_SECTIONS_ONLY_FOR = {"bed": ("rough_channel",), "flow": ("periodic_channel", "rough_channel")}
+
+
+def _check_applicable(data: dict) -> None:
+    """Keys in a case file that its geometry or dimension would ignore are errors: a parameter
+    the model silently leaves out is a result the user did not ask for. A 3D-only key is allowed
+    in a 2D case when one of its presets (or [quick]) makes it 3D."""
+    gtype = data["geometry"]["type"]
+    variants = [data.get("quick", {})] + list((data.get("presets") or {}).values())
+    dims = {data.get("dim", 2)} | {v.get("dim") for v in variants if isinstance(v, dict) and "dim" in v}
+
+    def tables(section):
+        yield "", data.get(section)
+        for v in variants:
+            if isinstance(v, dict):
+                yield " (in a preset)", v.get(section)
+
+    for section, keys in _ONLY_3D.items():
+        for where, table in tables(section):
+            for key in keys:
+                if isinstance(table, dict) and key in table and 3 not in dims:
+                    raise ValueError(f"{section}.{key}{where} applies only to 3D cases (dim = 3), and this case "
+                                     f"and its presets are 2D: remove it")
+    for (section, key), types in _ONLY_FOR.items():
+        for where, table in tables(section):
+            if isinstance(table, dict) and key in table and gtype not in types:
+                raise ValueError(f"{section}.{key}{where} applies only to geometry.type = "
+                                 f"{' or '.join(repr(t) for t in types)}, not {gtype!r}: remove it")
+    for section, types in _SECTIONS_ONLY_FOR.items():
+        for where, table in tables(section):
+            if table and gtype not in types:
+                raise ValueError(f"[{section}]{where} applies only to geometry.type = "
+                                 f"{' or '.join(repr(t) for t in types)}, not {gtype!r}: remove it")
 
 
 def _toml_string(text: str) -> str:

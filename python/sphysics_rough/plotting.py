@@ -4,14 +4,19 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")  # figures are written to files; no display needed
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-import pandas as pd  # noqa: E402
+import numpy as np
+import pandas as pd
+from matplotlib.figure import Figure
 
 GRAVITY = 9.81
+
+
+def subplots(*args, **kwargs):
+    """(figure, axes) like pyplot.subplots, on a bare Figure: figures are written to files, so
+    the package never creates pyplot state or switches the user's matplotlib backend."""
+    figure_keys = ("figsize", "dpi", "layout", "constrained_layout", "tight_layout")
+    fig = Figure(**{k: kwargs.pop(k) for k in figure_keys if k in kwargs})
+    return fig, fig.subplots(*args, **kwargs)
 
 
 def _save(fig, path: str | Path) -> list[Path]:
@@ -22,7 +27,6 @@ def _save(fig, path: str | Path) -> list[Path]:
         p = path.with_suffix(suffix)
         fig.savefig(p, dpi=150, bbox_inches="tight")
         out.append(p)
-    plt.close(fig)
     return out
 
 
@@ -36,7 +40,7 @@ def plot_snapshot(df: pd.DataFrame, path: str | Path, color: str = "speed", titl
     label = {"speed": "|u| [m/s]", "p": "p [Pa]", "rho": "rho [kg/m3]"}[color]
     span_x = df.x.max() - df.x.min()
     span_z = df.z.max() - df.z.min()
-    fig, ax = plt.subplots(figsize=(8, max(2.5, 8 * span_z / max(span_x, 1e-9))))
+    fig, ax = subplots(figsize=(8, max(2.5, 8 * span_z / max(span_x, 1e-9))))
     size = max(0.5, 3000.0 / max(len(df), 1))
     ax.scatter(wall.x, wall.z, s=size, c="0.6", linewidths=0, label="boundary")
     sc = ax.scatter(fluid.x, fluid.z, s=size, c=values, cmap="viridis", linewidths=0)
@@ -51,7 +55,7 @@ def plot_snapshot(df: pd.DataFrame, path: str | Path, color: str = "speed", titl
 
 def plot_diagnostics(diag: pd.DataFrame, path: str | Path, title: str = "") -> list[Path]:
     """Energies, density range and maximum speed against time."""
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.5))
+    fig, axes = subplots(1, 3, figsize=(13, 3.5))
     t = diag.time
     e0 = diag.kinetic_energy + diag.potential_energy
     axes[0].plot(t, diag.kinetic_energy - diag.kinetic_energy.iloc[0], label="kinetic")
@@ -80,7 +84,7 @@ def plot_dambreak_front(diag: pd.DataFrame, column_length: float, column_height:
     x = a + 2 t sqrt(g H), as the inviscid upper bound."""
     a, height = column_length, column_height
     tt = diag.time * math.sqrt(2 * GRAVITY / a)
-    fig, ax = plt.subplots(figsize=(6, 4))
+    fig, ax = subplots(figsize=(6, 4))
     ax.plot(tt, diag.fluid_x_max / a, "o-", ms=3, label="sphysics_rough (front = max fluid x)")
     tr = np.linspace(0, tt.max(), 50)
     ritter = (a + 2 * (tr / math.sqrt(2 * GRAVITY / a)) * math.sqrt(GRAVITY * height)) / a
@@ -103,7 +107,7 @@ def plot_uniform_flow(profile: pd.DataFrame, diag: pd.DataFrame, cfg, path: str 
 
     fl = cfg.flow
     budget = "force_drag" in diag
-    fig, axes = plt.subplots(1, 3 if budget else 2, figsize=(16 if budget else 11, 4.2))
+    fig, axes = subplots(1, 3 if budget else 2, figsize=(16 if budget else 11, 4.2))
     ax1, ax2 = axes[0], axes[1]
     ax1.plot(profile.u, profile.y * 1000, "o", ms=4, label=f"sphysics_rough ({cfg.dim}D, t >= {average_from:g} s)")
     if fl.measured_u_star > 0 and fl.measured_ks > 0:

@@ -69,6 +69,8 @@ class ProbeRecorder:
         self._fh: h5py.File | None = None
         self._memory: list[dict] = []
         self._continue_step: int | None = None   # set by restore_state: open continues the file
+        self._broken: OSError | None = None       # set when a write failed (see _append)
+        self._datasets = None                      # (file, {name: dataset}) of the open probe file
 
     @classmethod
     def for_case(cls, core, cfg: CaseConfig) -> "ProbeRecorder | None":
@@ -113,6 +115,7 @@ class ProbeRecorder:
         for name in ("eta", "eta_lowpass"):
             gw.create_dataset(name, shape=(0, n_wave), maxshape=(None, None), dtype="f8",
                               chunks=(256, max(1, n_wave)))
+        label_layout(fh, self.cfg.to_toml())
 
     # -- checkpoints --------------------------------------------------------------------
     def state(self) -> dict:
@@ -129,10 +132,10 @@ class ProbeRecorder:
         self._continue_step = int(step)
 
     def close(self) -> None:
-        if self._fh is not None:
+        if self._fh is not None and self._broken is None:
             self.flush()
             self._fh.close()
-            self._fh = None
+        self._fh = None
 
     # -- samples ------------------------------------------------------------------------
     def flush(self) -> int:
@@ -148,6 +151,19 @@ class ProbeRecorder:
         return m
 
     def _append(self, chunk: dict) -> None:
+        """Appends samples; a write that fails (disk full) leaves the file as its last flush had
+        it and is an OSError. The broken handle is kept, never closed or flushed again: HDF5 can
+        crash the process when it closes a file whose writes failed."""
+        if self._broken is not None:
+            raise self._broken
+        try:
+            self._append_rows(chunk)
+        except (RuntimeError, OSError) as exc:
+            self._broken = io.write_error(exc, self._fh.filename)
+            _BROKEN_FILES.append((self._fh, self._datasets))
+            raise self._broken from None
+
+    def _append_rows(self, chunk: dict) -> None:
         fh = self._fh
         m = len(chunk["time"])
         n0 = fh["time"].shape[0]
@@ -155,8 +171,10 @@ class ProbeRecorder:
                    "wave/eta": chunk["eta"], "wave/eta_lowpass": chunk["eta_lowpass"]}
         for d, name in enumerate(VELOCITY_NAMES[self.dim]):
             columns[f"velocity/{name}"] = chunk["vel"][:, :, d]
+        if self._datasets is None or self._datasets[0] is not fh:   # opened once per file
+            self._datasets = (fh, {key: fh[key] for key in columns})
         for key, values in columns.items():
-            ds = fh[key]
+            ds = self._datasets[1][key]
             ds.resize(n0 + m, axis=0)
             ds[n0:n0 + m] = values
         fh.flush()
@@ -202,10 +220,18 @@ class ProbeData:
 
     def since(self, t_from: float) -> "ProbeData":
         """The samples from time t_from on."""
-        keep = self.time >= t_from - 1e-12
+        return self.between(t_from, np.inf)
+
+    def between(self, t_from: float, t_to: float) -> "ProbeData":
+        """The samples with t_from <= time < t_to."""
+        keep = (self.time >= t_from - 1e-12) & (self.time < t_to - 1e-12)
         return ProbeData(self.dim, self.time[keep], self.step[keep], self.velocity_position, self.wave_position,
                          {k: v[keep] for k, v in self.velocity.items()}, self.coverage[keep], self.eta[keep],
                          self.eta_lowpass[keep], dict(self.attrs))
+
+
+# probe files whose writes failed: kept open until the process ends (see ProbeRecorder._append)
+_BROKEN_FILES: list = []
 
 
 def truncate_after(path: str | Path, step: int) -> int:
@@ -215,6 +241,7 @@ def truncate_after(path: str | Path, step: int) -> int:
     file whose writer was killed, which HDF5 would refuse to open for writing again. Rows a
     kill left half-appended (some datasets longer than others) are dropped."""
     path = Path(path)
+    io.check_not_truncated(path, "probe")
     with h5py.File(path, "r", libver="latest", swmr=True) as src:
         rows = [name for name, ds in _datasets(src) if ds.maxshape[0] is None]
         m = min(src[name].shape[0] for name in rows)
@@ -224,10 +251,48 @@ def truncate_after(path: str | Path, step: int) -> int:
             for name, ds in _datasets(src):
                 if name in rows:
                     dst.create_dataset(name, data=ds[:keep], dtype=ds.dtype, maxshape=ds.maxshape, chunks=ds.chunks)
-                else:   # positions: as ProbeRecorder created them
+                elif not ds.is_scale:   # positions: as ProbeRecorder created them
                     dst.create_dataset(name, data=ds[()])
+            label_layout(dst)
         n_before = src["time"].shape[0]
     return n_before - keep
+
+
+_PROBE_LABELS = {
+    "time": ("s", "sample time (the first step at or after the scheduled time)"),
+    "step": ("1", "time step of the sample"),
+    "velocity/u": ("m s-1", "volume-averaged velocity, x"),
+    "velocity/v": ("m s-1", "volume-averaged velocity, y"),
+    "velocity/w": ("m s-1", "volume-averaged velocity, z (vertical)"),
+    "velocity/coverage": ("1", "share of the sampling volume inside the fluid"),
+    "velocity/position": ("m", "probe position (columns: axis)"),
+    "wave/eta": ("m", "free-surface elevation z"),
+    "wave/eta_lowpass": ("m", "free-surface elevation z, low-passed (lowpass_hz)"),
+    "wave/position": ("m", "wave probe position (columns: axis; no z)"),
+}
+
+
+def label_layout(fh: h5py.File, case_toml: str = "") -> None:
+    """Units, long names and dimension scales (time; probe and axis in each group) of a probe
+    file whose datasets exist; called before the file goes into SWMR mode."""
+    if case_toml or "case_toml" not in fh.attrs:
+        io.stamp(fh, case_toml)
+    dim = int(fh.attrs["dim"])
+    for name, (units, long_name) in _PROBE_LABELS.items():
+        if name in fh:
+            io.label(fh[name], units, long_name)
+    time = fh["time"]
+    time.make_scale("time")
+    io.attach(fh["step"], time)
+    for group, axes in (("velocity", io.AXIS_NAMES[dim]), ("wave", io.AXIS_NAMES[dim][:-1])):
+        g = fh[group]
+        probe = io.make_scale(g, "probe", np.arange(g["position"].shape[0], dtype=np.int64),
+                              long_name=f"{group} probe index")
+        axis = io.make_scale(g, "axis", np.array(axes, dtype=h5py.string_dtype()), long_name="coordinate axis")
+        io.attach(g["position"], probe, axis)
+        for name, ds in g.items():
+            if name not in ("position", "probe", "axis"):
+                io.attach(ds, time, probe)
 
 
 def _datasets(fh: h5py.File) -> list[tuple[str, h5py.Dataset]]:
@@ -248,7 +313,12 @@ def read_probes(run: str | Path) -> ProbeData:
     path = probes_path(run)
     if not path.is_file():
         raise FileNotFoundError(f"no probe file {path}: the case defines no [probes], or the run has not started")
-    with h5py.File(path, "r", libver="latest", swmr=True) as fh:
+    io.check_not_truncated(path, "probe")
+    try:
+        fh = h5py.File(path, "r", libver="latest", swmr=True)
+    except OSError as exc:
+        raise ValueError(f"{path} cannot be read as a probe file (HDF5: {exc})") from None
+    with fh:
         return _read(fh)
 
 

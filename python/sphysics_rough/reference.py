@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 KAPPA = 0.41
+FLUME_WIDTH = 0.459   # [m] the flume of Table 3.1: Q / (B h) is its flow-rate bulk velocity
 C_ROUGH = 8.5
 WAKE_PI = 0.2
 # D_i in u_i,rms / u* = D_i exp(-y/h), keyed by this package's velocity names: u streamwise,

@@ -22,9 +22,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import analysis, io, reference
+from . import analysis, cli, io, reference, uniform_flow
 from .config import CaseConfig
-from .plotting import _save, plt
+from .plotting import _save, subplots
 from .probes import ProbeData, probes_path, read_probes
 
 # the source's lateral measurements (physics brief section 3): cells across the flume
@@ -72,7 +72,9 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     verts = analysis.verticals(stats, datum) if len(stats) else {}
     profile = max(verts.values(), key=len) if verts else None
     out.update(u_bulk=float("nan"), u_star_fit=float("nan"), ks_fit=float("nan"), offset_fit=float("nan"),
-               umax_height=float("nan"), u_star_reynolds=float("nan"), u_star_total=float("nan"))
+               umax_height=float("nan"), u_star_reynolds=float("nan"), u_star_stress=float("nan"),
+               u_star_total=float("nan"))
+    snap_prof = _snapshot_profile(run_dir, cfg, t_from)
     if profile is not None and len(profile) >= 2:
         prof = profile[profile.coverage > 0.99]   # volumes wholly inside the fluid
         tables["profile"] = prof
@@ -88,9 +90,15 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
                 tables["log_fit"] = fit
             except ValueError as exc:
                 out["log_fit_note"] = str(exc)
+            nu_t = None   # the SPS eddy viscosity at the probe heights, from the snapshots
+            if snap_prof is not None and "nu_t" in snap_prof:
+                nu_t = np.interp(prof.height, snap_prof.y, snap_prof.nu_t)
             try:
-                tot = analysis.bed_shear_total(prof, depth, nu=nu, rho=rho)
-                out["u_star_total"], out["tau_0_total"] = tot["u_star"], tot["tau_0"]
+                tot = analysis.bed_shear_total(prof, depth, nu=nu, rho=rho, nu_t=nu_t)
+                out.update(u_star_stress=tot["u_star"], tau_0_stress=tot["tau_0"],
+                           **{f"tau_0_{k}": v for k, v in tot["parts"].items()},
+                           modelled_stress_included=nu_t is not None)
+                tables["stress"] = tot["table"]
             except ValueError as exc:
                 out["total_stress_note"] = str(exc)
     bed = analysis.bed_shear_reynolds(stats, datum, height=0.012, rho=rho) if len(stats) else pd.DataFrame()
@@ -99,9 +107,7 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
         centre = bed.iloc[[int(np.argmax(bed.y))]] if "y" in bed else bed
         out["u_star_reynolds"] = float(np.sqrt(max(float(centre.tau_b.mean()), 0.0) / rho))
     if cfg.dim == 3 and len(bed) >= 3:
-        width = cfg.geometry.width
-        cells = analysis.secondary_cells(bed.y, bed.tau_b, width)
-        out.update(secondary_cells=cells["cells"], bed_shear_undulation=cells["amplitude_rel"])
+        out.update(_secondary_cells(late, bed, cfg))
 
     # surface
     out.update(eta_mean=float("nan"), eta_rms=float("nan"), sigma=float("nan"), L0=float("nan"))
@@ -114,6 +120,7 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
         if late.eta.shape[1] >= 3 and np.all(surf["rms"] > 0):
             pairs = analysis.spatial_correlation(late, detrend=True)
             tables["pairs"] = pairs
+            out["max_separation"] = float(pairs.r.max())
             try:
                 fit = analysis.fit_correlation(pairs.r, pairs.W)
                 out.update(sigma=fit["sigma"], L0=fit["L0"], correlation_rmse=fit["rmse"])
@@ -123,15 +130,73 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
                                                f"range (not resolved by the probe separations)")
             except ValueError as exc:
                 out["correlation_note"] = str(exc)
-    # the diagnostics' bulk velocity over the same window, when the run folder has them
+    # the run's diagnostics over the same window: U of all particles above the datum, u*_total from
+    # the momentum balance and the steadiness verdict, as summary.json and the console give them
     diag_path = run_dir / "diagnostics.h5"
-    if diag_path.is_file():
+    if diag_path.is_file() and cfg.geometry.type == "rough_channel":
         diag = io.read_diagnostics(run_dir)
-        w = diag[diag.time >= t_from]
-        if len(w) and "bulk_u" in w:
-            out["u_bulk_particles"] = float(w.bulk_u.mean())
         tables["diag"] = diag
+        summ = uniform_flow.summary(cfg, diag, t_from)
+        out.update(u_bulk_particles=summ["bulk_u_sim"], u_star_total=summ["u_star_total"],
+                   q_over_bh_measured=summ["q_over_bh_measured"],
+                   **{k: summ[k] for k in ("steady", "steady_since_s", "trend_m_s2", "window_change", "verdict")})
+    elif np.isfinite(out["u_bulk"]):   # a probe file alone: the same rule on the probe profile's trend
+        change = out.get("u_drift", 0.0) * (t_end - t_from) / out["u_bulk"]
+        steady = abs(change) < uniform_flow.STEADY_CHANGE
+        out.update(steady=bool(steady), trend_m_s2=out.get("u_drift", float("nan")), window_change=change,
+                   verdict=f"{'steady' if steady else 'not steady'} over the averaging window t = {t_from:g}-"
+                           f"{t_end:g} s by the probe profile: U changes by {100 * change:+.2f} % across it")
+    out["flags"] = _flags(out, cfg)
     return out, tables
+
+
+def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float) -> pd.DataFrame | None:
+    """The particles' mean profile over the window (with nu_t where the snapshots hold it)."""
+    if cfg.geometry.type != "rough_channel" or not (run_dir / "snapshots").is_dir():
+        return None
+    try:
+        return uniform_flow.mean_velocity_profile(run_dir, cfg, t_from)
+    except ValueError:
+        return None
+
+
+def _secondary_cells(data: ProbeData, bed: pd.DataFrame, cfg: CaseConfig) -> dict:
+    """The count of secondary cells from the lateral bed shear, and whether the undulation stands
+    out of the noise: its rms about the mean must exceed twice the mean standard error of tau_b
+    (batch means over 4 sub-windows); otherwise the count is not stated ("not resolved")."""
+    cells = analysis.secondary_cells(bed.y, bed.tau_b, cfg.geometry.width)
+    noise = analysis.bed_shear_noise(data, cfg.datum, height=0.012, rho=cfg.physics.rho0)
+    spread = float(np.std(bed.tau_b.to_numpy()))
+    se = float(noise.tau_b_se.mean()) if len(noise) else float("nan")
+    resolved = bool(np.isfinite(se) and spread > 2.0 * se)
+    mean = abs(float(bed.tau_b.mean())) or float("nan")
+    return {"secondary_cells": cells["cells"] if resolved else float("nan"),
+            "secondary_cells_counted": cells["cells"], "secondary_cells_resolved": resolved,
+            "bed_shear_undulation": spread / mean, "bed_shear_noise": se / mean}
+
+
+def _flags(out: dict, cfg: CaseConfig) -> list[str]:
+    """Fitted or counted quantities outside their physical bounds, one sentence each."""
+    depth, reach = cfg.geometry.fill_depth, cfg.geometry.length
+    ustar0 = uniform_flow.uniform_shear_velocity(cfg)
+    flags = []
+    ks, us = out.get("ks_fit", float("nan")), out.get("u_star_fit", float("nan"))
+    if np.isfinite(ks) and ks > depth:
+        flags.append(f"log-law fit: ks = {1000 * ks:.3g} mm is larger than the flow depth ({1000 * depth:g} mm): "
+                     "no physical roughness height; the near-bed profile is not logarithmic")
+    if np.isfinite(us) and not 0.5 < us / ustar0 < 2.0:
+        flags.append(f"log-law fit: u* = {us:.4g} m/s is outside 0.5-2 x sqrt(g h S) = {ustar0:.4g} m/s")
+    if not np.isfinite(out.get("u_star_stress", float("nan"))) and "tau_0_stress" in out:
+        flags.append("total stress profile: it extrapolates to tau_0 <= 0 at the datum")
+    l0 = out.get("L0", float("nan"))
+    if np.isfinite(l0) and l0 > 0.5 * reach:
+        flags.append(f"W(r) fit: L0 = {1000 * l0:.3g} mm exceeds half the periodic reach ({500 * reach:g} mm): "
+                     "the domain, not the flow, sets it")
+    if out.get("secondary_cells_resolved") is False:
+        flags.append(f"secondary cells: not resolved (the lateral bed shear varies by +-"
+                     f"{100 * out['bed_shear_undulation']:.0f} % rms, within twice its noise, "
+                     f"+-{100 * out['bed_shear_noise']:.0f} %)")
+    return flags
 
 
 def _measured(cfg: CaseConfig) -> dict:
@@ -152,50 +217,74 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
     def ms(x):
         return f"{x:.4g} m/s" if np.isfinite(x) else "n/a"
 
+    flagged = " (flagged, see the notes)"
+    ks_flag = any(f.startswith("log-law fit: ks") for f in out["flags"])
+    us_flag = any(f.startswith("log-law fit: u*") for f in out["flags"])
+    l0_flag = any(f.startswith("W(r) fit: L0") for f in out["flags"])
+    parts = ""
+    if "tau_0_stress" in out:
+        parts = (f" (tau_0 = {out['tau_0_stress']:.3g} Pa = resolved {out['tau_0_resolved']:.3g} + modelled "
+                 f"{out['tau_0_modelled']:.3g}" + ("" if out.get("modelled_stress_included") else " (no nu_t in the "
+                 "snapshots)") + f" + viscous {out['tau_0_viscous']:.2g})")
+    reach = cfg.geometry.length
+    rmax = out.get("max_separation", float("nan"))
     rows = [
-        ("U (bulk velocity)", ms(m["U"]) + " (Table 3.1)",
+        ("U (bulk velocity)", ms(m["U"]) + " (Table 3.1 U)" +
+         (f"; Q/(B h) = {out['q_over_bh_measured']:.4g} m/s from its flow rate" if np.isfinite(
+             out.get("q_over_bh_measured", float("nan"))) else ""),
          ms(out["u_bulk"]) + " (probe profile)" + (f"; {out['u_bulk_particles']:.4g} m/s (all particles above "
                                                    f"the datum)" if "u_bulk_particles" in out else "")),
-        ("u* (log-law fit)", ms(m["u_star"]) + " (Table 3.1)", ms(out["u_star_fit"])),
-        ("u* (Reynolds stress at 12 mm)", ms(m["u_star"]), ms(out["u_star_reynolds"])),
-        ("u* (total stress to the datum)", ms(m["u_star"]), ms(out["u_star_total"]) +
-         (f" (tau_0 = {out['tau_0_total']:.3g} Pa)" if "tau_0_total" in out else "")),
+        ("u* (log-law fit)", ms(m["u_star"]) + " (Table 3.1)", ms(out["u_star_fit"]) + (flagged if us_flag else "")),
+        ("u* (Reynolds stress at 12 mm, resolved)", ms(m["u_star"]), ms(out["u_star_reynolds"])),
+        ("u* (momentum balance, tau_0 = rho (g S h - h dU/dt))", ms(m["u_star"]), ms(out["u_star_total"])),
+        ("u* (total stress profile extrapolated to the datum)", ms(m["u_star"]), ms(out["u_star_stress"]) + parts),
         ("ks (log-law fit)", mm(m["ks"]) + " (Table 3.1)", mm(out["ks_fit"]) +
-         (f", datum offset {mm(out['offset_fit'])}" if np.isfinite(out["offset_fit"]) else "")),
+         (f", datum offset {mm(out['offset_fit'])}" if np.isfinite(out["offset_fit"]) else "") +
+         (flagged if ks_flag else "")),
         ("height of the velocity maximum", f"~{mm(m['umax_height'])} (y/h ~ 0.7, source text, 3D flume)",
          mm(out["umax_height"])),
         ("rms surface elevation", f"{mm(m['eta_rms_range'][0])} - {mm(m['eta_rms_range'][1])} (Horoshenkov et al. "
          f"2013, gravel bed, other flume: a scale)", mm(out["eta_rms"])),
         ("sigma of W(r)", "not in the available source text", mm(out["sigma"])),
-        ("L0 of W(r)", "not in the available source text", mm(out["L0"])),
+        ("L0 of W(r)", "not in the available source text", mm(out["L0"]) +
+         f" (periodic reach {1000 * reach:g} mm" + (f", probe separations up to {mm(rmax)}" if np.isfinite(rmax) else "")
+         + ")" + (flagged if l0_flag else "")),
     ]
-    if "secondary_cells" in out:
-        rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)",
-                     f"{out['secondary_cells']:.3g} (bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %)"))
+    if "secondary_cells_counted" in out:
+        sim = (f"{out['secondary_cells']:.3g} (bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
+               f"+-{100 * out['bed_shear_noise']:.0f} %)" if out["secondary_cells_resolved"] else
+               f"not resolved (undulation +-{100 * out['bed_shear_undulation']:.0f} % within twice the noise "
+               f"+-{100 * out['bed_shear_noise']:.0f} %)")
+        rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)", sim))
     lines = [f"# Instrument report: {out['case']}", "",
              f"{out['dim']}D, dx = {out['dx']:g} m, Table 3.1 condition {out['condition'] or 'none'}; "
              f"averaged over t = {out['average_from_s']:g}-{out['average_to_s']:g} s ({out['samples']} probe samples). "
              f"Heights are above the zero datum z = {out['datum_z']:.4g} m ({out['datum_below_crest_D']:g} D below the "
              f"sphere crests); flow depth h = {1000 * out['depth']:g} mm.", "",
+             f"Steadiness: {out.get('verdict', 'not judged')}.", "",
              "| quantity | measured | simulated |", "|---|---|---|"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
-    drift_u, drift_eta = out.get("u_drift", float("nan")), out.get("eta_drift", float("nan"))
-    lines += ["", f"Drift over the window (linear trend, removed from every fluctuation below): mean velocity "
-              f"{drift_u * 1000:.3g} mm/s per s, water level {drift_eta * 1000:.3g} mm/s."
-              + (" The run is not steady there: choose a later --from or run longer." if
-                 abs(drift_u) * (out["average_to_s"] - out["average_from_s"]) > 0.02 * abs(out["u_bulk"])
-                 else "")]
+    drift_eta = out.get("eta_drift", float("nan"))
+    lines += ["", f"Water level drift over the window: {drift_eta * 1000:.3g} mm/s (linear trends are removed "
+              "from every fluctuation below)."]
     lines += ["", "Conventions and methods:", "",
               f"- Spatial correlation of the surface elevation: {out['correlation_convention']}, fitted to the "
               "correlation coefficients of every wave-probe pair (separation r) and W(0) = 1.",
               "- Reynolds shear stress -<u'w'> (x streamwise, z vertical; the flume literature's -<u'v'>), from the "
-              "volume-averaged probe velocities: resolved fluctuations only, the SPS stress is not included.",
+              "volume-averaged probe velocities: the resolved fluctuations. The modelled (SPS) stress is "
+              "estimated as <nu_t> dU/dz from the snapshots' eddy viscosity, the viscous as nu dU/dz.",
               f"- Log-law fit: U = (u*/0.41) ln((y + d)/ks) + 8.5 u* over y <= {LOG_FIT_RANGE:g} h, d the datum offset.",
-              "- Total stress rho(-<u'w'> + nu dU/dz) fitted linearly over 0.2-0.9 h and extrapolated to the datum.",
+              "- Total stress rho(-<u'w'> + nu_t dU/dz + nu dU/dz), each part fitted linearly over 0.2-0.9 h and "
+              "extrapolated to the datum; the momentum balance gives u* independently of the probes.",
+              f"- Steadiness (sphysics_rough.uniform_flow): the least-squares trend of U over the window changes it by "
+              f"< {100 * uniform_flow.STEADY_CHANGE:g} %, and u*_total is within {100 * uniform_flow.STEADY_USTAR:g} % of "
+              "sqrt(g h S).",
               "- Probe methods: " + str(cfg_methods()), ""]
     for k in ("log_fit_note", "total_stress_note", "correlation_note"):
         if k in out:
             lines.append(f"- Note: {out[k]}")
+    for flag in out["flags"]:
+        lines.append(f"- Flagged: {flag}")
     return "\n".join(lines) + "\n"
 
 
@@ -212,7 +301,7 @@ def plot_profile(out: dict, tables: dict, path: Path) -> list[Path]:
     prof = tables.get("profile")
     fl, depth = cfg.flow, cfg.geometry.fill_depth
     u_star = fl.measured_u_star if fl.measured_u_star > 0 else out["u_star_fit"]
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.5))
+    fig, (a1, a2, a3) = subplots(1, 3, figsize=(15, 4.5))
     if prof is not None and len(prof):
         a1.plot(prof.u_mean, prof.height * 1000, "o", ms=4, label="probes (time-averaged)")
         y = np.geomspace(max(1e-4, 0.5 * prof.height[prof.height > 0].min()), depth, 80)
@@ -235,14 +324,22 @@ def plot_profile(out: dict, tables: dict, path: Path) -> list[Path]:
             xi = np.linspace(0, 1, 50)
             a2.plot(reference.nezu_intensity(xi * depth, depth, 1.0, c), xi, "-", color=f"C{k}",
                     label=f"Nezu (1977) {c}")
-        a3.plot(prof.uw / u_star ** 2, eta, "o", ms=4, label="-<u'w'> / u*^2 (resolved)")
+        stress = tables.get("stress")
+        if stress is not None:
+            se = stress.height / depth
+            a3.plot(stress.total / u_star ** 2, se, "ko", ms=5, label="total")
+            a3.plot(stress.resolved / u_star ** 2, se, "o", ms=4, label="resolved -<u'w'>")
+            a3.plot(stress.modelled / u_star ** 2, se, "s", ms=4, label="modelled nu_t dU/dz (SPS)")
+            a3.plot(stress.viscous / u_star ** 2, se, "^", ms=4, label="viscous nu dU/dz")
+        else:
+            a3.plot(prof.uw / u_star ** 2, eta, "o", ms=4, label="-<u'w'> / u*^2 (resolved)")
         xi = np.linspace(0, 1, 20)
         a3.plot(reference.reynolds_stress_linear(xi * depth, depth, 1.0), xi, "k-", label="1 - y/h")
     a1.set_xlabel("U [m/s]")
     a1.set_ylabel("y above datum [mm]")
     a2.set_xlabel("rms / u*")
     a2.set_ylabel("y / h")
-    a3.set_xlabel("-<u'w'> / u*^2")
+    a3.set_xlabel("shear stress / (rho u*^2)")
     a3.set_ylabel("y / h")
     for a in (a1, a2, a3):
         a.grid(alpha=0.3, which="both")
@@ -256,7 +353,7 @@ def plot_profile(out: dict, tables: dict, path: Path) -> list[Path]:
 def plot_surface(out: dict, tables: dict, path: Path) -> list[Path]:
     data: ProbeData = tables["data"]
     surf = tables.get("surface")
-    fig, (a1, a2, a3) = plt.subplots(1, 3, figsize=(15, 4.2))
+    fig, (a1, a2, a3) = subplots(1, 3, figsize=(15, 4.2))
     if surf is not None:
         for k in range(min(2, data.eta.shape[1])):
             a1.plot(data.time, 1000 * (data.eta[:, k] - surf["mean"].iloc[k]), lw=0.5, color=f"C{k}", alpha=0.5,
@@ -294,16 +391,57 @@ def plot_bed_shear(out: dict, tables: dict, path: Path) -> list[Path]:
     bed = tables["bed_shear"]
     fl = cfg.flow
     tau0 = cfg.physics.rho0 * (fl.measured_u_star ** 2 if fl.measured_u_star > 0 else out["u_star_reynolds"] ** 2)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = subplots(figsize=(7, 4))
     ax.plot(bed.y / cfg.geometry.fill_depth, bed.tau_b / tau0, "o-", label="-rho <u'w'> at 12 mm (probes)")
     ax.axhline(1.0, color="k", lw=0.8, label="tau_0 = rho u*^2 (Table 3.1)")
     ax.set_xlabel("y / h (from the side wall)")
     ax.set_ylabel("tau_b / tau_0")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    cells = out.get("secondary_cells", float("nan"))
-    ax.set_title(f"{cfg.name}: lateral bed shear stress; {cells:.3g} secondary cells across the width "
-                 f"(measured {MEASURED_CELLS.get(fl.condition, 'n/a')})", fontsize=9)
+    noise = analysis.bed_shear_noise(tables["data"], cfg.datum, height=0.012, rho=cfg.physics.rho0)
+    if len(noise) == len(bed):
+        ax.errorbar(bed.y / cfg.geometry.fill_depth, bed.tau_b / tau0, yerr=2 * noise.tau_b_se / tau0, fmt="none",
+                    ecolor="C0", alpha=0.5, label="+-2 standard errors (batch means)")
+    counted = (f"{out['secondary_cells']:.3g} secondary cells across the width" if out.get("secondary_cells_resolved")
+               else "secondary cells not resolved (undulation within the noise)")
+    ax.set_title(f"{cfg.name}: lateral bed shear stress; {counted} (measured "
+                 f"{MEASURED_CELLS.get(fl.condition, 'n/a')})", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_spectra(out: dict, tables: dict, path: Path) -> list[Path]:
+    """Welch spectra of the streamwise velocity at three heights of the profile and of the
+    surface elevation (mean over the wave probes), with the -5/3 slope for reference."""
+    data: ProbeData = tables["data"]
+    prof = tables.get("profile")
+    fig, (a1, a2) = subplots(1, 2, figsize=(11, 4.2))
+    if prof is not None and len(prof) and len(data.time) >= 16:
+        picks = sorted({int(k) for k in np.linspace(0, len(prof) - 1, 3).round()})
+        for k in picks:
+            probe = int(prof["probe"].iloc[k])
+            series = data.velocity["u"][:, probe]
+            if np.all(np.isfinite(series)):
+                f, psd = analysis.elevation_spectrum(data.time, series[:, None])
+                a1.loglog(f[1:], psd[1:, 0], label=f"u at y = {1000 * prof.height.iloc[k]:.3g} mm")
+    if data.eta.shape[1] and len(data.time) >= 16 and np.all(np.isfinite(data.eta)):
+        f, psd = analysis.elevation_spectrum(data.time, data.eta)
+        a2.loglog(f[1:], psd[1:].mean(axis=1), label="surface elevation, raw (mean over the probes)")
+        f, psd = analysis.elevation_spectrum(data.time, data.eta_lowpass)
+        a2.loglog(f[1:], psd[1:].mean(axis=1), label=f"low-passed ({data.attrs.get('lowpass_hz', 0):g} Hz)")
+    for a, unit in ((a1, "(m/s)^2/Hz"), (a2, "m^2/Hz")):
+        lines = a.get_lines()
+        if lines:
+            f0 = lines[0].get_xdata()
+            ref = lines[0].get_ydata()
+            fr = np.array([f0[len(f0) // 4], f0[-1]])
+            a.loglog(fr, ref[len(f0) // 4] * (fr / fr[0]) ** (-5.0 / 3.0), "k--", lw=0.8, label="-5/3 slope")
+        a.set_xlabel("frequency [Hz]")
+        a.set_ylabel(f"power spectral density [{unit}]")
+        a.grid(alpha=0.3, which="both")
+        a.legend(fontsize=7)
+    fig.suptitle(f"{tables['cfg'].name}: spectra (Welch, scipy.signal), t = {out['average_from_s']:g}-"
+                 f"{out['average_to_s']:g} s")
     fig.tight_layout()
     return _save(fig, path)
 
@@ -322,17 +460,18 @@ def write_report(run: str | Path, t_from: float | None = None, out_dir: str | Pa
     target = Path(out_dir) if out_dir is not None else _run_dir(run)
     files = plot_profile(out, tables, target / "instruments_profile")
     files += plot_surface(out, tables, target / "instruments_surface")
+    files += plot_spectra(out, tables, target / "instruments_spectra")
     if tables["cfg"].dim == 3 and len(tables["bed_shear"]) >= 3:
         files += plot_bed_shear(out, tables, target / "instruments_bed_shear")
     io.atomic_text(target / "report.md", markdown(out, tables["cfg"]))
-    clean = {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
-    io.atomic_text(target / "report.json", json.dumps(clean, indent=2) + "\n")
+    io.write_json(target / "report.json", out)
     return files + [target / "report.md", target / "report.json"]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="python -m sphysics_rough.report",
                                  description="Instrument figures and a measured-vs-simulated table of a run.")
+    cli.add_version(ap)
     ap.add_argument("run", type=Path, help="run folder (with case.toml and probes.h5) or its probes.h5")
     ap.add_argument("--from", dest="t_from", type=float, default=None,
                     help="average from this time [s] (default: the second half of the samples)")

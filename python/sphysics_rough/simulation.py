@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import checkpoint, geometry, io
+from . import checkpoint, geometry, io, resources
 from ._binding import (INTEGRATOR_CODES, KERNEL_CODES, VISCOSITY_CODES, CoreSolver, SimulationError,
                        set_num_threads)
 from .config import CaseConfig
@@ -35,7 +35,15 @@ class Simulation:
         self.config = config
         if threads is not None:
             set_num_threads(threads)
-        self.initial = particles if particles is not None else geometry.generate(config)
+        if particles is None:
+            resources.check_memory(config)   # before the generator allocates the box's lattice
+            try:
+                particles = geometry.generate(config)
+            except MemoryError:
+                raise ValueError(f"not enough memory to generate the particles of case {config.name!r} "
+                                 f"(about {resources.estimate(config)['particles']:.3g}; geometry.dx = "
+                                 f"{config.geometry.dx:g} m): use a larger geometry.dx or a smaller box") from None
+        self.initial = particles
         self._core = CoreSolver()
         self._load(self.initial)
         # virtual instruments, sampled by the core during advance (None: the case defines none)
@@ -171,6 +179,21 @@ class Simulation:
             "kind": core.view("kind")[order].copy(),
         }
 
+    def output_fields(self) -> dict[str, np.ndarray]:
+        """Derived per-particle fields for the snapshots, in original particle order: the SPS
+        eddy viscosity (runs with an SPS closure), div r and the free-surface flag (fluid with
+        div r below probes.surface_threshold, as the wave probes use it)."""
+        core = self._core
+        order = np.argsort(core.view("id"), kind="stable")
+        out = {}
+        if self.config.physics.viscosity in ("sps", "sps_modified"):
+            out["nu_t"] = core.view("nu_t")[order].copy()
+        div_r = core.free_surface_divergence()[order]
+        fluid = core.view("kind")[order] == geometry.FLUID
+        out["div_r"] = div_r
+        out["free_surface"] = (fluid & (div_r < self.config.probes.surface_threshold)).astype(np.int8)
+        return out
+
     def particles(self) -> pd.DataFrame:
         """The current particles as a DataFrame (index = particle id)."""
         df = io.state_to_frame(self.state())
@@ -233,7 +256,15 @@ class Simulation:
         Returns the diagnostics table. Raises SimulationError on blow-up, after writing
         the last good outputs and a snapshot of the failed state. With ``handle_signals``,
         SIGINT/SIGTERM write a checkpoint and raise checkpoint.RunInterrupted.
-        After checkpoint.restore the run continues the interrupted run's output times."""
+        After checkpoint.restore the run continues the interrupted run's output times.
+        While it writes into ``output_dir`` the run holds its lock (io.run_lock): a second run into
+        the same folder is refused."""
+        if output_dir is None:
+            return self._run(until, output_every, None, progress, handle_signals)
+        with io.run_lock(output_dir):
+            return self._run(until, output_every, output_dir, progress, handle_signals)
+
+    def _run(self, until, output_every, output_dir, progress: bool, handle_signals: bool) -> pd.DataFrame:
         until = self.config.time.end_time if until is None else float(until)
         output_every = self.config.time.output_every if output_every is None else float(output_every)
         if not (until >= self.time and math.isfinite(until)):
@@ -321,9 +352,11 @@ class Simulation:
         if self.output_dir is None:
             return
         name = f"snap_{self.step:08d}{'_failed' if failed else ''}.h5"
-        io.write_snapshot(self.output_dir / "snapshots" / name, self.state(), time=self.time,
-                          step=self.step, case=self.config.name)
-        io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics())
+        case_toml = self.config.to_toml()
+        io.write_snapshot(self.output_dir / "snapshots" / name, {**self.state(), **self.output_fields()},
+                          time=self.time, step=self.step, case=self.config.name, case_toml=case_toml)
+        io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics(), dim=self.config.dim,
+                             case_toml=case_toml)
 
 
 def _progress_bar(total: float, enabled: bool, name: str):

@@ -43,8 +43,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import io, metrics
-from .case import _parse_value, load_case
+from . import cli, io, metrics
+from .case import load_case
 from .config import CaseConfig
 
 try:  # Python >= 3.11
@@ -86,20 +86,9 @@ def resolve_name(name: str) -> str:
 
 
 def split_values(text: str) -> list:
-    """'0.3,0.5,[0,-9.81]' -> [0.3, 0.5, [0, -9.81]]: commas inside brackets do not split."""
-    parts, depth, cur = [], 0, ""
-    for ch in text:
-        depth += (ch == "[") - (ch == "]")
-        if ch == "," and depth == 0:
-            parts.append(cur)
-            cur = ""
-        else:
-            cur += ch
-    parts.append(cur)
-    parts = [p.strip() for p in parts]
-    if any(p == "" for p in parts):
-        raise ValueError(f"empty value in {text!r}: give values separated by commas, e.g. 0.3,0.5,0.76")
-    return [_parse_value(p) for p in parts]
+    """'0.3,0.5,[0,-9.81]' -> [0.3, 0.5, [0, -9.81]]: the values of a grid axis (TOML; commas inside
+    brackets or quotes do not split)."""
+    return cli.parse_values(text)
 
 
 def _float_fields() -> set[str]:
@@ -209,15 +198,7 @@ _CORE_LOCK = threading.Lock()   # the Fortran core is one per process: one run a
 
 
 def _write_result(run_dir: Path, row: dict) -> None:
-    io.atomic_text(run_dir / RESULT_FILE, json.dumps(row, indent=1, default=_json_default) + "\n")
-
-
-def _json_default(v):
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.floating,)):
-        return float(v)
-    raise TypeError(f"not JSON serialisable: {v!r}")
+    io.write_json(run_dir / RESULT_FILE, row, indent=1)
 
 
 def run_one(task: dict) -> dict:
@@ -274,7 +255,11 @@ def available_cores() -> int:
 def dask_client(scheduler: str | None = None, workers: int | None = None, threads: int = 1):
     """A dask.distributed Client: on the cluster at ``scheduler``, or on a new LocalCluster of
     ``workers`` single-threaded worker processes (default: cores // threads)."""
-    from distributed import Client, LocalCluster
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ValueError("sweeps run on Dask, which is an optional extra: pip install "
+                         "'sphysics_rough[sweep]' (tools/setup.sh installs it)") from None
 
     if scheduler:
         try:
@@ -406,7 +391,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
             if result is None or retry_failed:
                 result = _failed_row({"hash": r.hash}, r.error)
                 run_dir.mkdir(parents=True, exist_ok=True)
-                io.atomic_text(run_dir / "case.json", json.dumps(r.config, indent=1) + "\n")
+                io.write_json(run_dir / "case.json", r.config, indent=1)
                 _write_result(run_dir, result)
             rows[r.hash] = result
             continue
@@ -481,7 +466,6 @@ def plot_sweep(frame: pd.DataFrame, param_names: list[str], folder: Path) -> lis
     """Each metric (and the throughput) against each swept parameter; with several swept
     parameters, one line per combination of the others. Failed runs are left out."""
     from . import plotting
-    import matplotlib.pyplot as plt
 
     ok = frame[frame.status == "ok"]
     out = []
@@ -495,7 +479,7 @@ def plot_sweep(frame: pd.DataFrame, param_names: list[str], folder: Path) -> lis
         numeric = pd.api.types.is_numeric_dtype(ok[param])
         groups = ok.groupby(others, sort=False) if others else [((), ok)]
         for col in columns:
-            fig, ax = plt.subplots(figsize=(5.5, 3.8))
+            fig, ax = plotting.subplots(figsize=(5.5, 3.8))
             for key, g in groups:
                 g = g.sort_values(param) if numeric else g
                 x = g[param] if numeric else np.arange(len(g))
@@ -534,6 +518,17 @@ SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "t
                    "out", "scheduler", "average_fraction", "set", "grid"}
 
 
+# the types of a sweep file's top-level options (TOML: true/false, integers, numbers, strings)
+_SWEEP_FILE_TYPES = {
+    "quick": ((bool,), "true or false (a TOML boolean, without quotes)"), "preset": ((str,), "a string"),
+    "dim": ((int,), "the integer 2 or 3"), "until": ((int, float), "a number [s]"),
+    "output_every": ((int, float), "a number [s]"), "threads": ((int,), "an integer"),
+    "workers": ((int,), "an integer"), "out": ((str,), "a string (a folder)"),
+    "scheduler": ((str,), "a string (an address)"), "average_fraction": ((int, float), "a number in [0, 1)"),
+    "case": ((str, list), "a case name or a list of them"),
+}
+
+
 def load_sweep_file(path: str | Path) -> dict:
     """A TOML sweep definition: top-level options (case, quick, preset, dim, until, output_every,
     threads, workers, out, scheduler, average_fraction), [grid] (name = [values]) and [set]
@@ -545,6 +540,23 @@ def load_sweep_file(path: str | Path) -> dict:
     if unknown:
         raise ValueError(f"unknown key(s) {', '.join(unknown)} in sweep file {path}: valid are "
                          f"{', '.join(sorted(SWEEP_FILE_KEYS))}")
+    for key, (kinds, want) in _SWEEP_FILE_TYPES.items():
+        if key in data and (isinstance(data[key], bool) and bool not in kinds or not isinstance(data[key], kinds)):
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} must be {want}")
+    for key in ("threads", "workers"):
+        if key in data and data[key] < 1:
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be an integer >= 1")
+    if "dim" in data and data["dim"] not in (2, 3):
+        raise ValueError(f"sweep file {path}: dim = {data['dim']!r} is not allowed: must be 2 or 3")
+    for key in ("until", "output_every"):
+        if key in data and not (math.isfinite(data[key]) and data[key] > 0):
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be a finite time > 0 [s]")
+    if "average_fraction" in data and not 0 <= data["average_fraction"] < 1:
+        raise ValueError(f"sweep file {path}: average_fraction = {data['average_fraction']!r} is out of range: "
+                         f"must be in [0, 1)")
+    for key in ("grid", "set"):
+        if key in data and not isinstance(data[key], dict):
+            raise ValueError(f"sweep file {path}: [{key}] must be a table, got {data[key]!r}")
     grid = _flatten(data.get("grid", {}))
     data["grid"] = {k: (v if isinstance(v, list) else [v]) for k, v in grid.items()}
     data["set"] = _flatten(data.get("set", {}))
@@ -553,9 +565,8 @@ def load_sweep_file(path: str | Path) -> dict:
 
 def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog=prog, description=description)
-    ap.add_argument("--quick", action="store_true", default=None, help="the case's coarse, short variant")
-    ap.add_argument("--preset", default=None, help="a named variant of the case (e.g. accurate)")
-    ap.add_argument("--dim", type=int, default=None, choices=(2, 3), help="the case's 2D or 3D variant")
+    cli.add_version(ap)
+    cli.add_variant_options(ap)
     ap.add_argument("--until", type=float, default=None, help="simulated end time of every run [s]")
     ap.add_argument("--output-every", type=float, default=None, help="snapshot interval [s]")
     ap.add_argument("--out", type=Path, default=None, help="sweep folder")
@@ -582,6 +593,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="metrics average from this fraction of each run's end time (default 0.5)")
     ap.add_argument("--no-figures", action="store_true", help="no figures")
     args = ap.parse_args(argv)
+    for flag, value in (("--threads", args.threads), ("--workers", args.workers)):
+        if value is not None and value < 1:
+            ap.error(f"{flag} {value} is out of range: must be an integer >= 1")
     try:
         spec = load_sweep_file(args.file) if args.file else {"grid": {}, "set": {}}
         grid = dict(spec["grid"])
@@ -591,7 +605,7 @@ def main(argv: list[str] | None = None) -> int:
         fixed = dict(spec["set"])
         for item in args.fix:
             key, value = _split_assignment(item)
-            fixed[key] = _parse_value(value.strip())
+            fixed[key] = cli.parse_value(value)
         case = args.case or spec.get("case")
         if not grid:
             raise ValueError("nothing to sweep: give at least one --set KEY=V1,V2,... (or a [grid] in --file)")
@@ -622,10 +636,7 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def _split_assignment(item: str) -> tuple[str, str]:
-    if "=" not in item:
-        raise ValueError(f"--set expects KEY=VALUES, got {item!r}")
-    key, value = item.split("=", 1)
-    return key.strip(), value
+    return cli.parse_assignment(item)
 
 
 if __name__ == "__main__":

@@ -36,7 +36,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import io
+from . import cli, io
 
 #: two successive spacings whose bulk velocities differ by less than this are converged
 CONVERGED = 0.02
@@ -137,6 +137,11 @@ def run_matrix(case: str, choices: list[Choice], until: float, output_every: flo
 def collect(out: Path) -> pd.DataFrame:
     rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*/result.json"))]
     table = pd.DataFrame(rows)
+    for col in table.columns:   # strict JSON stores a missing number as null: back to NaN
+        if col not in ("status", "model", "case", "kernel", "closure", "bed", "label", "error"):
+            converted = pd.to_numeric(table[col], errors="coerce")
+            if converted.notna().sum() == table[col].notna().sum():
+                table[col] = converted.astype(float) if converted.dtype == object else converted
     if len(table):
         table = table.sort_values(["model", "dx"], ascending=[True, False]).reset_index(drop=True)
         table["u_change_on_refinement"] = refinement_change(table)
@@ -211,12 +216,10 @@ def markdown(table: pd.DataFrame) -> str:
 
 
 def plot_pareto(table: pd.DataFrame, stem: Path) -> list[Path]:
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from .plotting import subplots
 
     ok = table[table.status == "ok"].reset_index(drop=True)
-    fig, axes = plt.subplots(1, 2, figsize=(11, 5.5))
+    fig, axes = subplots(1, 2, figsize=(11, 5.5))
     for ax, key, name in ((axes[0], "bulk_u_error", "|bulk velocity error| against Table 3.1 [%]"),
                           (axes[1], "profile_rmse_rel", "profile RMSE against the rough log law / U [%]")):
         err = 100 * np.abs(ok[key].to_numpy())
@@ -247,7 +250,6 @@ def plot_pareto(table: pd.DataFrame, stem: Path) -> list[Path]:
         fig.savefig(tmp, dpi=100, format=ext)
         os.replace(tmp, p)
         paths.append(p)
-    plt.close(fig)
     return paths
 
 
@@ -263,20 +265,26 @@ def main(argv: list[str] | None = None) -> int:
     if argv and argv[0] == "--run-one":     # the subprocess of one run
         spec, run_dir = json.loads(argv[1]), Path(argv[2])
         row = run_one(spec["case"], Choice(**spec["choice"]), spec["until"], spec["output_every"], run_dir)
-        io.atomic_text(run_dir / "result.json", json.dumps(row, indent=2) + "\n")
+        io.write_json(run_dir / "result.json", row)
         return 0
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.tradeoff", description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.tradeoff",
+                                 description="Speed against accuracy: runs the Cartesian product of the model "
+                                             "choices given, each its own one-thread subprocess, and writes "
+                                             "OUT/tradeoff.csv|md and the Pareto figure OUT/tradeoff_pareto.png|pdf.",
+                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    cli.add_version(ap)
     ap.add_argument("case", help="a rough-channel case (e.g. condition8)")
     ap.add_argument("--dx", type=float, nargs="+", default=[0.01, 0.008, 0.00625, 0.005],
-                    help="spacings [m]; each must divide the reach (0.4 m for the condition cases)")
-    ap.add_argument("--dim", type=int, nargs="+", default=[2], choices=(2, 3))
-    ap.add_argument("--kernel", nargs="+", default=["wendland"])
-    ap.add_argument("--closure", nargs="+", default=["sps_modified", "sps", "laminar"])
-    ap.add_argument("--bed", nargs="+", default=["drag"])
+                    help="particle spacings [m]; each must divide the reach (0.4 m for the condition cases)")
+    ap.add_argument("--dim", type=int, nargs="+", default=[2], choices=(2, 3), help="dimensions")
+    ap.add_argument("--kernel", nargs="+", default=["wendland"], help="kernels (wendland, cubic)")
+    ap.add_argument("--closure", nargs="+", default=["sps_modified", "sps", "laminar"],
+                    help="turbulence closures (physics.viscosity)")
+    ap.add_argument("--bed", nargs="+", default=["drag"], help="bed models (bed.type)")
     ap.add_argument("--until", type=float, default=5.0, help="simulated time of every run [s]")
-    ap.add_argument("--output-every", type=float, default=0.25)
-    ap.add_argument("--out", type=Path, default=None, help="study folder (default runs/tradeoff-CASE)")
-    ap.add_argument("--report-only", action="store_true", help="only rebuild the table and figure")
+    ap.add_argument("--output-every", type=float, default=0.25, help="snapshot interval [s]")
+    ap.add_argument("--out", type=Path, default=None, help="study folder (default: runs/tradeoff-CASE)")
+    ap.add_argument("--report-only", action="store_true", help="only rebuild the table and figure from the runs done")
     args = ap.parse_args(argv)
     out = args.out or Path("runs") / f"tradeoff-{args.case}"
     choices = [Choice(dx=dx, dim=dim, kernel=k, closure=c, bed=b)

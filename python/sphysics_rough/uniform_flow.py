@@ -12,7 +12,7 @@ import pandas as pd
 
 from . import io
 from .config import CaseConfig
-from .reference import C_ROUGH, KAPPA, rough_log_law  # noqa: F401  (the laws live in reference)
+from .reference import C_ROUGH, FLUME_WIDTH, KAPPA, rough_log_law  # noqa: F401  (the laws live in reference)
 
 
 def uniform_shear_velocity(cfg: CaseConfig) -> float:
@@ -21,43 +21,100 @@ def uniform_shear_velocity(cfg: CaseConfig) -> float:
     return float(np.sqrt(g * cfg.geometry.fill_depth * cfg.physics.slope))
 
 
-def steadiness(diag: pd.DataFrame, cfg: CaseConfig, window: float = 2.0, tolerance: float = 0.01) -> pd.DataFrame:
-    """Per output: bulk velocity, its rate, u*_total, and whether the run is steady there, i.e.
-    the bulk velocity changed by less than ``tolerance`` (relative) over the last ``window`` s
-    and u*_total is within 5 % of sqrt(g h S). The change and dU/dt come from a least-squares
-    line through the outputs of that window: point differences of outputs 0.25 s apart turn
-    bulk-velocity noise of 1 mm/s into a 10 % swing of u*_total and into false alarms. Before a
-    full window has passed, dU/dt is the local difference."""
+# The one steadiness rule (summary.json, report.md/json, the console line, docs): a window of the run
+# is steady when the least-squares line through the bulk velocity over it changes U by less than
+# STEADY_CHANGE (relative) from its start to its end, and u*_total over it is within STEADY_USTAR of
+# sqrt(g h S). "Steady since t0": every window from an output time t >= t0 to the end is steady
+# (windows shorter than MIN_WINDOW s are not judged).
+STEADY_CHANGE = 0.01
+STEADY_USTAR = 0.05
+MIN_WINDOW = 2.0
+
+
+def window_trend(time, bulk_u) -> tuple[float, float]:
+    """dU/dt of the least-squares line through (time, bulk_u) and the change it makes across the
+    window relative to the window's mean U."""
+    t = np.asarray(time, dtype=float)
+    u = np.asarray(bulk_u, dtype=float)
+    if len(t) < 3 or t[-1] - t[0] <= 0:
+        return float("nan"), float("nan")
+    slope = float(np.polyfit(t - t[-1], u, 1)[0])
+    return slope, slope * float(t[-1] - t[0]) / max(abs(float(np.mean(u))), 1e-12)
+
+
+def steadiness(diag: pd.DataFrame, cfg: CaseConfig, window: float = MIN_WINDOW,
+               tolerance: float = STEADY_CHANGE) -> pd.DataFrame:
+    """Per output time t: the window from t to the end of the run, its trend dU/dt, the relative
+    change of U across it, u*_total = sqrt(g S h - h dU/dt), and whether it is steady (None where
+    less than ``window`` s remain). A least-squares line over the whole window rather than point
+    differences: outputs 0.25 s apart turn 1 mm/s of bulk-velocity noise into a 10 % swing of
+    u*_total, and a run that drifts slowly passes every short window while the averaging window
+    as a whole is not steady."""
     t = diag.time.to_numpy()
     u = diag.bulk_u.to_numpy()
     h, s = cfg.geometry.fill_depth, cfg.physics.slope
     g = float(np.linalg.norm(cfg.gravity_vector))
-    dudt = np.gradient(u, t) if len(t) > 2 else np.zeros_like(u)
-    drift = np.full(len(t), np.inf)
-    for k in range(len(t)):
-        back = np.searchsorted(t, t[k] - window - 1e-9)
-        if t[k] - t[0] >= window and back < k:
-            slope = np.polyfit(t[back:k + 1] - t[k], u[back:k + 1], 1)[0]
-            dudt[k] = slope
-            drift[k] = abs(slope) * window / max(abs(float(np.mean(u[back:k + 1]))), 1e-12)
-    ustar_total = np.sqrt(np.clip(g * s * h - h * dudt, 0.0, None))
     ustar0 = uniform_shear_velocity(cfg)
-    steady = (drift < tolerance) & (np.abs(ustar_total / ustar0 - 1.0) < 0.05)
-    return pd.DataFrame({"time": t, "bulk_u": u, "dudt": dudt, "u_star_total": ustar_total,
-                         "drift": drift, "steady": steady})
+    dudt = np.full(len(t), np.nan)
+    change = np.full(len(t), np.nan)
+    steady = np.full(len(t), None, dtype=object)
+    for k in range(len(t)):
+        if len(t) and t[-1] - t[k] >= window - 1e-9:
+            dudt[k], change[k] = window_trend(t[k:], u[k:])
+            ustar = np.sqrt(max(g * s * h - h * dudt[k], 0.0))
+            steady[k] = bool(abs(change[k]) < tolerance and abs(ustar / ustar0 - 1.0) < STEADY_USTAR)
+    ustar_total = np.sqrt(np.clip(g * s * h - h * dudt, 0.0, None))
+    return pd.DataFrame({"time": t, "bulk_u": u, "dudt": dudt, "change": change,
+                         "u_star_total": ustar_total, "steady": steady})
 
 
 def steady_since(table: pd.DataFrame) -> float | None:
-    """The first time from which every later output is steady, or None."""
-    if not table.steady.iloc[-1]:
+    """The first output time from which every judged window to the end is steady, or None."""
+    judged = table[table.steady.notna()]
+    if judged.empty or not judged.steady.iloc[-1]:
         return None
-    unsteady = np.flatnonzero(~table.steady.to_numpy())
-    return float(table.time.iloc[unsteady[-1] + 1]) if len(unsteady) else float(table.time.iloc[0])
+    flags = judged.steady.to_numpy(dtype=bool)
+    unsteady = np.flatnonzero(~flags)
+    return float(judged.time.iloc[unsteady[-1] + 1]) if len(unsteady) else float(judged.time.iloc[0])
+
+
+def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
+    """The steadiness verdict of the averaging window [average_from, end]: steady when the window
+    itself and every later judged window are steady (see steadiness); with the window's trend, its
+    change, u*_total, steady_since_s, and one sentence, which every output prints as it is."""
+    table = steadiness(diag, cfg)
+    since = steady_since(table)
+    late = table[table.time >= average_from - 1e-9]
+    t_end = float(table.time.iloc[-1]) if len(table) else float("nan")
+    dudt, change = window_trend(late.time, late.bulk_u) if len(late) else (float("nan"), float("nan"))
+    g = float(np.linalg.norm(cfg.gravity_vector))
+    h, s = cfg.geometry.fill_depth, cfg.physics.slope
+    ustar0 = uniform_shear_velocity(cfg)
+    ustar = float(np.sqrt(max(g * s * h - h * dudt, 0.0))) if np.isfinite(dudt) else float("nan")
+    window = f"t = {average_from:.4g}-{t_end:.4g} s"
+    out = {"steady": False, "steady_since_s": since, "trend_m_s2": dudt, "window_change": change}
+    if not t_end - average_from >= MIN_WINDOW - 1e-9 or not np.isfinite(change):
+        return {**out, "verdict": f"steadiness not judged: the averaging window {window} is shorter than "
+                                  f"{MIN_WINDOW:g} s"}
+    reasons = []
+    if abs(change) >= STEADY_CHANGE:
+        reasons.append(f"U changes by {100 * change:+.2f} % across it (trend {1000 * dudt:+.3g} mm/s per s)")
+    if abs(ustar / ustar0 - 1.0) >= STEADY_USTAR:
+        reasons.append(f"u*_total = {ustar:.4g} m/s is {100 * (ustar / ustar0 - 1.0):+.1f} % from sqrt(g h S)")
+    if not reasons and (since is None or since > average_from + 1e-9):
+        reasons.append("a later part of it is not steady")
+    if not reasons:
+        return {**out, "steady": True, "verdict": f"steady over the averaging window {window} (steady since "
+                                                  f"t = {since:.4g} s; U changes by {100 * change:+.2f} % across it)"}
+    hint = (f"steady from t = {since:.4g} s: average from there (--from)" if since is not None
+            else "run longer: --resume RUN --until T")
+    return {**out, "verdict": f"not steady over the averaging window {window}: " + "; ".join(reasons)
+                              + f" (steady means < {100 * STEADY_CHANGE:g} % and < {100 * STEADY_USTAR:g} %; {hint})"}
 
 
 def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_band: float = 0.05) -> pd.DataFrame:
-    """Time- and reach-averaged u, u_rms, w_rms in layers of one dx over the snapshots from
-    ``t_from`` on; y above the datum. In 3D only particles within ``centreline_band`` of the
+    """Time- and reach-averaged u, u_rms, w_rms (and nu_t where the snapshots hold it) in layers
+    of one dx over the snapshots from ``t_from`` on; y above the datum. In 3D only particles within ``centreline_band`` of the
     centreline (y = width/2) count."""
     dx, datum = cfg.geometry.dx, cfg.datum
     frames = []
@@ -67,7 +124,7 @@ def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_ba
         f = df[df.kind == 0]
         if cfg.dim == 3:
             f = f[np.abs(f.y - 0.5 * cfg.geometry.width) < centreline_band]
-        frames.append(f[["z", "u", "w"]])
+        frames.append(f[["z", "u", "w"] + (["nu_t"] if "nu_t" in f else [])])
     if not frames:
         raise ValueError(f"t_from = {t_from} is after the last snapshot of {run_dir}")
     allf = pd.concat(frames, ignore_index=True)
@@ -75,13 +132,23 @@ def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_ba
     grouped = allf.groupby(layer)
     prof = pd.DataFrame({"y": (grouped.z.mean() - datum), "u": grouped.u.mean(), "u_rms": grouped.u.std(),
                          "w_rms": grouped.w.std(), "samples": grouped.u.size()})
+    if "nu_t" in allf:   # the SPS eddy viscosity (snapshots of runs with an SPS closure)
+        prof["nu_t"] = grouped.nu_t.mean()
     return prof[prof.samples > 0].reset_index(drop=True)
 
 
 def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
-    """Bulk velocity over the averaging window, u*_total, steadiness, against Table 3.1."""
+    """Bulk velocity over the averaging window, u*_total, the steadiness verdict (see verdict),
+    against Table 3.1; both bulk velocities of the table, U and Q / (B h), are given."""
     table = steadiness(diag, cfg)
-    late = table[table.time >= average_from]
+    late = table[table.time >= average_from - 1e-9]
+    judged = verdict(cfg, diag, average_from)
+    dudt = judged["trend_m_s2"]
+    if not np.isfinite(dudt) and len(table) >= 2 and len(late):   # a window too short for a trend:
+        rate = np.gradient(table.bulk_u.to_numpy(), table.time.to_numpy())   # the local rate at its outputs
+        dudt = float(np.mean(rate[table.time.to_numpy() >= average_from - 1e-9]))
+    g = float(np.linalg.norm(cfg.gravity_vector))
+    h, s = cfg.geometry.fill_depth, cfg.physics.slope
     u_sim = float(late.bulk_u.mean()) if len(late) else float("nan")
     fl = cfg.flow
     return {
@@ -89,8 +156,9 @@ def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
         "bed": cfg.bed.type, "drag_cd": cfg.bed.drag_cd, "average_from_s": average_from,
         "bulk_u_sim": u_sim, "bulk_u_measured": fl.measured_u,
         "bulk_u_error": (u_sim / fl.measured_u - 1.0) if fl.measured_u > 0 else float("nan"),
-        "q_over_bh_measured": fl.measured_q / (0.459 * cfg.geometry.fill_depth) if fl.measured_q > 0 else float("nan"),
-        "u_star_total": float(late.u_star_total.mean()) if len(late) else float("nan"),
+        "q_over_bh_measured": fl.measured_q / (FLUME_WIDTH * cfg.geometry.fill_depth) if fl.measured_q > 0 else float("nan"),
+        # the momentum balance over the window: tau_0 / rho = g S h - h dU/dt, dU/dt its trend
+        "u_star_total": float(np.sqrt(max(g * s * h - h * dudt, 0.0))) if np.isfinite(dudt) else float("nan"),
         "u_star_uniform": uniform_shear_velocity(cfg), "u_star_measured": fl.measured_u_star,
-        "steady_since_s": steady_since(table),
+        **judged,
     }

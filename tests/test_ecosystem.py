@@ -1,0 +1,265 @@
+"""Results that other tools open and that agree with each other: labelled HDF5 read by xarray,
+VTU through meshio, strict JSON, one steadiness verdict in summary, report and console, the
+report's flags, the command-line conventions, and a package that leaves matplotlib alone."""
+from __future__ import annotations
+
+import json
+import math
+import os
+import stat
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pandas as pd
+import pytest
+
+from sphysics_rough import analysis, cli, export, io, report, uniform_flow
+from sphysics_rough.case import load_case, main as case_main
+from sphysics_rough.probes import ProbeData
+
+xr = pytest.importorskip("xarray")
+pytest.importorskip("h5netcdf")
+
+
+def _strict(text: str):
+    def refuse(token):
+        raise ValueError(f"non-standard JSON constant {token}")
+    return json.loads(text, parse_constant=refuse)
+
+
+@pytest.fixture(scope="module")
+def c8_run(tmp_path_factory):
+    """condition 8, quick, 4.2 s with probes: long enough for a judged averaging window (2.1 s)."""
+    run = tmp_path_factory.mktemp("c8") / "run"
+    old = os.umask(0o022)
+    try:
+        import contextlib
+        import io as stdio
+        buf = stdio.StringIO()
+        with contextlib.redirect_stdout(buf):
+            assert case_main(["condition8", "--quick", "--until", "4.2", "--output-every", "0.2", "--out",
+                              str(run), "--no-progress"]) == 0
+    finally:
+        os.umask(old)
+    return run, buf.getvalue()
+
+
+def test_snapshot_opens_in_xarray_with_named_dimensions_units_and_provenance(c8_run):
+    run, _ = c8_run
+    snaps = io.list_snapshots(run)
+    ds = xr.open_dataset(snaps.path.iloc[-1], engine="h5netcdf")
+    n = int(ds.sizes["particle"])
+    assert ds["pos"].dims == ("particle", "axis") and list(ds["axis"].values) == ["x", "z"]
+    assert ds["rho"].dims == ("particle",) and np.array_equal(ds["particle"].values, np.arange(n))
+    for name in ("pos", "vel", "rho", "press", "mass", "kind", "nu_t", "div_r", "free_surface"):
+        assert ds[name].attrs["units"] and ds[name].attrs["long_name"], name
+    assert ds["vel"].attrs["units"] == "m s-1" and ds["mass"].attrs["units"] == "kg m-1"   # 2D: per width
+    assert ds.attrs["sphysics_rough_version"] and ds.attrs["commit"]
+    assert 'name = "condition8"' in ds.attrs["case_toml"]
+    # the SPS eddy viscosity is there, and positive somewhere in the flow
+    frame = io.read_snapshot(snaps.path.iloc[-1])
+    fluid = frame[frame.kind == 0]
+    assert (fluid.nu_t > 0).mean() > 0.5
+    # the free-surface flag marks the top of the water: flagged particles lie in the top dx of
+    # the column, and every x-column of the reach has one
+    flagged = fluid[fluid.free_surface == 1]
+    assert len(flagged) >= 10
+    top = fluid.z.max()
+    dx = load_case("condition8", quick=True).geometry.dx
+    assert flagged.z.min() > top - 4 * dx
+    ds.close()
+
+
+def test_diagnostics_and_probes_open_in_xarray(c8_run):
+    run, _ = c8_run
+    diag = xr.open_dataset(run / "diagnostics.h5", engine="h5netcdf", group="diagnostics")
+    assert diag["bulk_u"].dims == ("time",) and diag["bulk_u"].attrs["units"] == "m s-1"
+    assert np.allclose(diag["bulk_u"].values, io.read_diagnostics(run).bulk_u.to_numpy())
+    vel = xr.open_dataset(run / "probes.h5", engine="h5netcdf", group="velocity")
+    assert vel["u"].dims == ("time", "probe") and vel["u"].attrs["units"] == "m s-1"
+    assert vel["position"].dims == ("probe", "axis")
+    wave = xr.open_dataset(run / "probes.h5", engine="h5netcdf", group="wave")
+    assert wave["eta"].dims == ("time", "probe") and wave["eta"].attrs["units"] == "m"
+    root = xr.open_dataset(run / "probes.h5", engine="h5netcdf")
+    assert root["time"].attrs["units"] == "s" and root.sizes["time"] == vel.sizes["time"]
+
+
+def test_output_files_follow_the_umask(c8_run):
+    run, _ = c8_run
+    for path in [run / "diagnostics.h5", run / "probes.h5", run / "summary.json", run / "report.json",
+                 run / "checkpoint.h5", *sorted((run / "snapshots").glob("*.h5"))[:2]]:
+        assert stat.S_IMODE(path.stat().st_mode) == 0o644, path
+
+
+def test_summary_report_and_console_give_one_verdict(c8_run):
+    run, console = c8_run
+    summ = _strict((run / "summary.json").read_text())
+    rep = _strict((run / "report.json").read_text())
+    assert summ["verdict"] == rep["verdict"] and summ["steady"] == rep["steady"]
+    assert summ["verdict"] in console
+    assert rep["u_star_total"] == pytest.approx(summ["u_star_total"], rel=1e-12)
+    assert rep["u_bulk_particles"] == pytest.approx(summ["bulk_u_sim"], rel=1e-12)
+    assert rep["average_from_s"] == pytest.approx(summ["average_from_s"])
+    assert summ["q_over_bh_measured"] == pytest.approx(0.023 / (0.459 * 0.1))
+    # total stress = resolved + modelled + viscous, each shown; the SPS part dominates in 2D
+    parts = rep["tau_0_resolved"] + rep["tau_0_modelled"] + rep["tau_0_viscous"]
+    assert rep["tau_0_stress"] == pytest.approx(parts, rel=1e-9)
+    assert rep["tau_0_modelled"] > abs(rep["tau_0_resolved"])
+    text = (run / "report.md").read_text()
+    assert f"Steadiness: {summ['verdict']}" in text and "Q/(B h)" in text and "periodic reach 400 mm" in text
+    assert (run / "instruments_spectra.png").is_file()
+
+
+def test_vtu_export_reads_back_with_meshio(c8_run, tmp_path):
+    meshio = pytest.importorskip("meshio")
+    run, _ = c8_run
+    assert export.main([str(run), "--vtk"]) == 0
+    snaps = io.list_snapshots(run)
+    last = io.read_snapshot(snaps.path.iloc[-1])
+    mesh = meshio.read(run / "vtk" / (os.path.basename(snaps.path.iloc[-1])[:-3] + ".vtu"))
+    assert np.array_equal(mesh.points[:, 0], last.x.to_numpy()) and np.array_equal(mesh.points[:, 2], last.z.to_numpy())
+    assert np.array_equal(mesh.point_data["density"], last.rho.to_numpy())
+    assert np.array_equal(mesh.point_data["eddy_viscosity"], last.nu_t.to_numpy())
+    pvd = (run / "particles.pvd").read_text()
+    assert pvd.count("<DataSet ") == len(snaps)
+
+
+def test_verdict_of_a_drifting_window_and_of_a_settled_one():
+    cfg = load_case("condition8")
+    t = np.arange(0.0, 20.0 + 1e-9, 0.25)
+    # -1.4 mm/s per s over the 10 s window: every 2 s window changes U by 0.7 %, the window by 3.4 %
+    drifting = pd.DataFrame({"time": t, "bulk_u": 0.42 - 0.0014 * t})
+    v = uniform_flow.verdict(cfg, drifting, 10.0)
+    assert not v["steady"] and "not steady over the averaging window" in v["verdict"]
+    assert v["window_change"] == pytest.approx(-0.0014 * 10 / np.mean(0.42 - 0.0014 * t[t >= 10]), rel=1e-6)
+    flat = pd.DataFrame({"time": t, "bulk_u": 0.43 + 0.0005 * np.sin(3 * t)})
+    v = uniform_flow.verdict(cfg, flat, 10.0)
+    assert v["steady"] and v["steady_since_s"] <= 10.0
+    assert uniform_flow.summary(cfg, flat, 10.0)["verdict"] == v["verdict"]
+    short = uniform_flow.verdict(cfg, flat[flat.time <= 11.0], 10.0)
+    assert not short["steady"] and "not judged" in short["verdict"]
+
+
+def test_fits_outside_physical_bounds_are_flagged():
+    cfg = load_case("condition8")
+    out = {"ks_fit": 0.126, "u_star_fit": 0.068, "L0": 0.7, "u_star_stress": 0.04}
+    flags = report._flags(out, cfg)
+    assert any("larger than the flow depth" in f for f in flags)
+    assert any("half the periodic reach" in f for f in flags)
+    assert not any(f.startswith("log-law fit: u*") for f in flags)   # 0.068 is within 0.5-2 x 0.0443
+    assert report._flags({"ks_fit": 0.02, "u_star_fit": 0.045}, cfg) == []
+
+
+def _lateral_probes(tau_shape, seed=0, samples=4000):
+    """A 3D lateral line of probes at 12 mm with -<u'w'> = tau_shape(y) + noise."""
+    cfg = load_case("condition8", dim=3)
+    rng = np.random.default_rng(seed)
+    y = np.arange(0.01, 0.23, 0.01)
+    pos = np.stack([np.full_like(y, 0.2), y, np.full_like(y, cfg.datum + 0.012)], axis=1)
+    a = rng.standard_normal((samples, len(y)))
+    b = rng.standard_normal((samples, len(y)))
+    c = np.sqrt(np.clip(tau_shape(y), 0, 1))
+    u, w = 0.03 * a, -0.03 * (c * a + np.sqrt(1 - c ** 2) * b)
+    data = ProbeData(3, np.arange(samples) * 0.01, np.arange(samples), pos, np.zeros((0, 2)),
+                     {"u": 0.4 + u, "v": 0.0 * u, "w": w}, np.ones_like(u), np.zeros((samples, 0)),
+                     np.zeros((samples, 0)))
+    stats = analysis.velocity_statistics(data, detrend=True)
+    bed = analysis.bed_shear_reynolds(stats, cfg.datum, height=0.012, rho=1000.0)
+    return report._secondary_cells(data, bed, cfg)
+
+
+def test_secondary_cells_from_noise_are_not_counted():
+    noise = _lateral_probes(lambda y: 0.3 + 0.0 * y)
+    assert not noise["secondary_cells_resolved"] and math.isnan(noise["secondary_cells"])
+    wavy = _lateral_probes(lambda y: 0.3 + 0.25 * np.cos(2 * np.pi * y / 0.153))
+    assert wavy["secondary_cells_resolved"] and wavy["secondary_cells"] > 2
+
+
+def test_strict_json_writes_null_for_nan(tmp_path):
+    io.write_json(tmp_path / "x.json", {"a": float("nan"), "b": [np.float64(1.5), float("inf")], "c": np.int64(3)})
+    assert _strict((tmp_path / "x.json").read_text()) == {"a": None, "b": [1.5, None], "c": 3}
+
+
+@pytest.mark.parametrize("text, value", [
+    ("0.02", 0.02), ("3", 3), ("true", True), ("False", False), ("[0.0, -9.81]", [0.0, -9.81]),
+    ('"a, b"', "a, b"), ("wendland", "wendland"), ("[[0.2, 0.05], [0.2, 0.06]]", [[0.2, 0.05], [0.2, 0.06]]),
+    ('"quote \\" inside"', 'quote " inside')])
+def test_set_values_are_toml(text, value):
+    assert cli.parse_value(text) == value
+
+
+def test_sweep_values_split_like_a_toml_array():
+    assert cli.parse_values("0.3,0.5,[0,-9.81]") == [0.3, 0.5, [0, -9.81]]
+    assert cli.parse_values('"a,b",c') == ["a,b", "c"]
+    assert cli.parse_values("wendland,cubic") == ["wendland", "cubic"]
+    with pytest.raises(ValueError, match="empty value"):
+        cli.parse_values("0.3,,0.5")
+    with pytest.raises(ValueError, match="not a valid TOML value"):
+        cli.parse_value("[1, 2")
+
+
+@pytest.mark.parametrize("module", ["case", "report", "export", "sweep", "calibrate", "tradeoff"])
+def test_every_entry_point_has_version(module, capsys):
+    mod = __import__(f"sphysics_rough.{module}", fromlist=["main"])
+    with pytest.raises(SystemExit) as exc:
+        mod.main(["--version"])
+    assert exc.value.code == 0
+    import sphysics_rough
+    assert f"sphysics_rough {sphysics_rough.__version__}" in capsys.readouterr().out
+
+
+def test_list_shows_presets_and_dims(capsys):
+    assert case_main(["--list"]) == 0
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines()}
+    assert "2,3" in lines["condition8"] and "accurate, 3d" in lines["condition8"] and "--quick" in lines["condition8"]
+
+
+def test_resume_without_the_case_name(tmp_path, capsys):
+    run = tmp_path / "d"
+    assert case_main(["dambreak", "--quick", "--until", "0.01", "--output-every", "0.005", "--out", str(run),
+                      "--no-progress"]) == 0
+    assert case_main(["--resume", str(run), "--until", "0.02", "--no-progress"]) == 0
+    assert "resuming" in capsys.readouterr().out
+    assert io.read_diagnostics(run).time.iloc[-1] == pytest.approx(0.02, abs=1e-3)
+    assert case_main(["still_water", "--resume", str(run), "--until", "0.03", "--no-progress"]) == 2
+
+
+def test_tools_parse_their_arguments():
+    for tool in ("make_condition_cases.py", "make_regression_data.py", "condition_table.py", "gen_specialisations.py"):
+        proc = subprocess.run([sys.executable, f"tools/{tool}", "--help"], capture_output=True, text=True,
+                              cwd=os.path.dirname(os.path.dirname(__file__)), timeout=60)
+        assert proc.returncode == 0 and proc.stdout.startswith("usage:"), (tool, proc.stderr[-300:])
+
+
+def test_importing_the_package_leaves_the_matplotlib_backend_alone():
+    code = ("import matplotlib, sys; matplotlib.use('svg');"
+            "import sphysics_rough, sphysics_rough.plotting, sphysics_rough.report, sphysics_rough.case,"
+            " sphysics_rough.sweep, sphysics_rough.tradeoff, sphysics_rough.calibrate;"
+            "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["svg", "False"], out.stderr[-500:]
+
+
+def test_probe_file_truncation_keeps_labels(c8_run, tmp_path):
+    import shutil
+    from sphysics_rough.probes import truncate_after
+    src, _ = c8_run
+    dst = tmp_path / "probes.h5"
+    shutil.copy(src / "probes.h5", dst)
+    truncate_after(dst, 200)
+    with h5py.File(dst, "r") as fh:
+        assert fh["velocity/u"].attrs["units"] == "m s-1"
+    vel = xr.open_dataset(dst, engine="h5netcdf", group="velocity")
+    assert vel["u"].dims == ("time", "probe")
+
+
+def test_example_script_runs(tmp_path):
+    """examples/quick_condition8.py, shortened: the API, pandas, xarray and the figure."""
+    root = os.path.dirname(os.path.dirname(__file__))
+    proc = subprocess.run([sys.executable, os.path.join(root, "examples", "quick_condition8.py"), "--until", "0.6",
+                           "--out", str(tmp_path / "ex")], capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-1000:]
+    assert "U = " in proc.stdout and "probes: u" in proc.stdout
+    assert (tmp_path / "ex" / "example_profile.png").is_file()
