@@ -563,3 +563,17 @@ def test_resume_extends_a_finished_run(short_run, tmp_path, capsys):
     got, text = _cli(["--resume", str(run), "--until", "0.03", "--no-progress"], capsys)
     assert got == 0, text
     assert io.list_snapshots(run).time.max() >= 0.03 - 1e-9
+
+
+def test_cli_internal_error_is_one_line_unless_debug(tmp_path, capsys, monkeypatch):
+    from sphysics_rough import case as case_module
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("boom")
+
+    monkeypatch.setattr(case_module, "make_figures", broken)
+    argv = ["still_water", "--quick", "--until", "0.005", "--no-progress", "--threads", "1"]
+    got, text = _cli([*argv, "--out", str(tmp_path / "a")], capsys)
+    assert got == 1 and "internal error: RuntimeError: boom" in text and "--debug" in text
+    with pytest.raises(RuntimeError, match="boom"):
+        case_main([*argv, "--out", str(tmp_path / "b"), "--debug"])

@@ -139,11 +139,8 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
 
 
 def main_case(args) -> None:
-    sets = {}
-    from sphysics_rough.case import _parse_value
-    for item in args.set:
-        key, _, value = item.partition("=")
-        sets[key] = _parse_value(value)
+    from sphysics_rough import cli
+    sets = cli.parse_overrides(args.set)
     rows = [bench_case(args.case, args.dim, v, th, args.steps, getattr(args, "from"), sets, args.label, args.chunks)
             for v in args.variants for th in args.threads]
     df = pd.DataFrame(rows)

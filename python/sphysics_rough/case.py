@@ -156,10 +156,26 @@ def _check_flags(ap: argparse.ArgumentParser, args) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line; an unexpected internal error is one line (exit code 1) unless --debug
+    or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback."""
+    argv = sys.argv[1:] if argv is None else list(argv)
+    debug = "--debug" in argv or os.environ.get("SPHYSICS_ROUGH_DEBUG", "") not in ("", "0")
+    try:
+        return _main([a for a in argv if a != "--debug"])
+    except Exception as exc:   # (SystemExit and KeyboardInterrupt pass)
+        if debug:
+            raise
+        print(f"internal error: {type(exc).__name__}: {exc}\n(this is a bug, not your input: please report it "
+              f"with the traceback that --debug prints)", file=sys.stderr)
+        return 1
+
+
+def _main(argv: list[str]) -> int:
     ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case",
                                  description="Run an SPH case: a packaged one by name (see --list) or a case .toml; "
                                              "continue a stopped or finished run with --resume RUN_DIR.")
     cli.add_version(ap)
+    ap.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
     ap.add_argument("--list", action="store_true", help="list the available cases, their presets and dims, and exit")
     cli.add_variant_options(ap)
