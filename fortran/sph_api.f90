@@ -1,7 +1,7 @@
 !> The thin facade wrapped for Python by f90wrap. Every routine that can fail returns
 !> ierr/errmsg (turned into a Python exception by the wrapper); nothing here stops the process.
 module sph_api
-  use sph_kinds, only: wp, errmsg_len
+  use sph_kinds, only: wp, errmsg_len, err_input
   use sph_particles, only: kind_fluid
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates
@@ -65,9 +65,11 @@ contains
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
     if (max_steps < 0) then
-      ierr = 1; write (errmsg, '(a,i0,a)') 'invalid max_steps = ', max_steps, ': must be >= 0'; return
+      ierr = err_input; s%error_code = ierr
+      write (errmsg, '(a,i0,a)') 'invalid max_steps = ', max_steps, ': must be >= 0'; return
     end if
     call solver_advance(s, t_end, max_steps, ierr, errmsg)
+    s%error_code = ierr
   end subroutine api_advance
 
   !> Fluid diagnostics: mass, kinetic energy, potential energy (-m g.r), momentum(3),

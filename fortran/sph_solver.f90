@@ -1,6 +1,6 @@
 !> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
 module sph_solver
-  use sph_kinds, only: wp, max_dim, errmsg_len
+  use sph_kinds, only: wp, max_dim, errmsg_len, err_nonfinite, err_density, err_domain, err_dt_collapse
   use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, visc_sps_modified, &
                          integrator_symplectic, integrator_verlet
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
@@ -48,6 +48,7 @@ module sph_solver
     real(wp) :: dt_last = 0.0_wp   !< step taken last [s]
     integer :: step = 0            !< steps taken
     integer :: ready = 0           !< 1 after a successful solver_setup
+    integer :: error_code = 0      !< ierr of the last advance (sph_kinds err_*; 0: it succeeded)
     type(probes_t) :: probes       !< virtual instruments (inactive unless a case defines them)
     real(wp) :: phase_seconds(n_phases) = 0.0_wp  !< wall time per phase (sph_timers), summed over the run
   end type solver_t
@@ -511,7 +512,7 @@ contains
       if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) call name_the_failure()
       if (ierr /= 0) return
       if (opt%variable_dt == 1 .and. s%dt < opt%dt_min) then
-        ierr = 5
+        ierr = err_dt_collapse
         write (errmsg, '(a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'time step collapsed at step ', s%step, ', t = ', &
           s%time, ' s: dt = ', s%dt, ' below dt_min = ', opt%dt_min, ' (the flow is blowing up)'
       end if
@@ -535,7 +536,7 @@ contains
         end if
       end do
       if (worst > 0) then
-        ierr = 2
+        ierr = err_nonfinite
         write (errmsg, '(a,i0,a,es12.5,a,i0,a)') 'blow-up at step ', s%step, ', t = ', s%time, &
           ' s: particle ', p%id(worst), ' has a non-finite position, velocity or density (NaN or Inf)'
         return
@@ -553,7 +554,7 @@ contains
         end if
       end do
       if (worst > 0) then
-        ierr = 3
+        ierr = err_density
         kname = 'fluid'
         if (p%kind(worst) == kind_boundary) kname = 'boundary'
         write (errmsg, '(a,i0,a,es12.5,a,i0,a,a,a,es12.5,a,es12.5,a,es12.5,a)') 'blow-up at step ', s%step, &
@@ -577,7 +578,7 @@ contains
         end do
       end do
       if (worst > 0) then
-        ierr = 4
+        ierr = err_domain
         write (errmsg, '(a,i0,a,es12.5,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'particle left the domain at step ', &
           s%step, ', t = ', s%time, ' s: particle ', p%id(worst), ' on axis ', worst_axis, ' at ', &
           p%pos(worst_axis, worst), ' outside [', opt%domain_min(worst_axis), ', ', opt%domain_max(worst_axis), &

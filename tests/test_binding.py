@@ -50,9 +50,9 @@ def test_fortran_updates_are_seen_through_views_held_before(cases_dir):
 
 def test_invalid_arguments_raise_and_interpreter_survives():
     core = CoreSolver()
-    with pytest.raises(RuntimeError, match="dim"):
+    with pytest.raises(sr.ConfigError, match="dim"):
         core.resize(5, 10)
-    with pytest.raises(RuntimeError, match="particle count"):
+    with pytest.raises(sr.ConfigError, match="particle count"):
         core.resize(2, -3)
     with pytest.raises(ValueError, match="not set up|dx"):
         core.setup()

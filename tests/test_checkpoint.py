@@ -134,7 +134,7 @@ def test_probe_state_in_the_checkpoint_matters(tmp_path):
     ref = whole.probes.data()
     part = sr.Simulation(cfg, threads=1)
     part.run(until=0.025, output_every=0.04, progress=False)
-    part._core.advance(0.035, 100000)   # the sample at t = 0.03 waits in the core
+    part.advance(0.035, 100000)   # the sample at t = 0.03 waits in the core
     with pytest.raises(ValueError, match="pending"):
         part._core.probes_state(len(cfg.probes.wave))
     ck = checkpoint.write_checkpoint(part, tmp_path / "ck.h5", checkpoint.Schedule(0.04, 0.04, 0.08, 0.0))

@@ -40,6 +40,10 @@ def test_density_blow_up_stops_with_named_particle_and_keeps_outputs(tmp_path):
     msg = str(err.value)
     for word in ("step", "t =", "particle", "density", "rho_max_ratio"):
         assert word in msg
+    # the error channel: the class names the check, the exception carries where and when
+    assert isinstance(err.value, sr.DensityOutOfWindow) and err.value.quantity == "density"
+    assert err.value.step == sim.step and err.value.time == pytest.approx(sim.time)
+    assert err.value.particle is not None and f"particle {err.value.particle}" in msg
     for p in io.list_snapshots(tmp_path).path:            # every file written is readable
         with h5py.File(p, "r") as fh:
             assert fh["rho"].shape == (sim.n_particles,)
@@ -50,7 +54,7 @@ def test_density_blow_up_stops_with_named_particle_and_keeps_outputs(tmp_path):
 def test_particle_leaving_the_domain_is_reported():
     cfg = load_case("still_water", quick=True).with_overrides({"physics.gravity": [0.0, 30.0]})
     sim = sr.Simulation(cfg)
-    with pytest.raises(sr.SimulationError, match="left the domain.*particle"):
+    with pytest.raises(sr.ParticleLeftDomain, match="left the domain.*particle"):
         sim.run(until=1.0, progress=False)
 
 
@@ -58,9 +62,17 @@ def test_nan_is_detected_within_one_step():
     sim = sr.Simulation(load_case("still_water", quick=True))
     fluid = np.flatnonzero(sim.view("kind") == 0)
     sim.view("vel")[0, fluid[3]] = math.nan
-    with pytest.raises(sr.SimulationError, match="non-finite"):
+    bad_id = int(sim.view("id")[fluid[3]])
+    with pytest.raises(sr.NonFiniteState, match="non-finite") as err:
         sim.run(until=1.0, progress=False)
-    assert sim.step == 1
+    assert sim.step == 1 and err.value.step == 1
+    assert err.value.particle is not None and err.value.particle <= bad_id   # (the smallest id the NaN reached)
+
+
+def test_a_core_input_error_is_a_config_error():
+    sim = sr.Simulation(load_case("still_water", quick=True))
+    with pytest.raises(sr.ConfigError, match="max_steps"):
+        sim.advance(max_steps=-1)
 
 
 def test_cli_lists_and_runs_a_case(tmp_path, capsys):

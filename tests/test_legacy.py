@@ -59,7 +59,7 @@ def test_case_written_here_reads_back(tmp_path):
     assert np.allclose(case.particles["x"], ps.pos[order, 0], rtol=1e-7, atol=1e-9)
     assert np.allclose(case.particles["rho"], ps.rho[order], rtol=1e-7)
     sim = legacy.simulation(case, profile="default")
-    sim._core.advance(1e30, 2)
+    sim.advance(1e30, 2)
     assert sim.step == 2
 
 

@@ -39,7 +39,7 @@ def accelerations(dim, form, ps):
         "time": {"dt": 1e-12, "end_time": 1.0},
     })
     sim = sr.Simulation(cfg, particles=ps, threads=1)
-    sim._core.advance(1.0, 1)     # one step of 1e-12 s: the particles do not move measurably
+    sim.advance(1.0, 1)     # one step of 1e-12 s: the particles do not move measurably
     acc = np.empty((ps.n, dim))
     acc[sim.view("id")] = sim.view("acc").T     # the core keeps particles sorted by cell
     return acc
@@ -82,7 +82,7 @@ def test_hydrostatic_split_is_exact_for_a_hydrostatic_field():
             "time": {"dt": 1e-12, "end_time": 1.0},
         })
         sim = sr.Simulation(cfg, particles=ps, threads=1)
-        sim._core.advance(1.0, 1)
+        sim.advance(1.0, 1)
         out = np.empty((ps.n, dim))
         out[sim.view("id")] = sim.view("acc").T
         return out

@@ -35,7 +35,7 @@ def test_velocity_probe_returns_uniform_field():
     fluid = sim.view("kind") == geometry.FLUID
     vel[0, fluid] = 0.37
     vel[1, fluid] = -0.11
-    sim._core.probes_sample_now()
+    sim.sample_probes_now()
     d = sim.probes.data()
     u, w, cov = d.velocity["u"][0], d.velocity["w"][0], d.coverage[0]
     assert np.all(np.abs(u[:2] - 0.37) < 1e-10) and np.all(np.abs(w[:2] + 0.11) < 1e-10)
@@ -60,7 +60,7 @@ def test_velocity_probe_uniform_field_3d_symmetry_plane():
     vel = sim.view("vel")
     fluid = sim.view("kind") == geometry.FLUID
     vel[0, fluid], vel[1, fluid], vel[2, fluid] = 0.2, 0.0, 0.05
-    sim._core.probes_sample_now()
+    sim.sample_probes_now()
     d = sim.probes.data()
     for name, value in (("u", 0.2), ("v", 0.0), ("w", 0.05)):
         assert np.all(np.abs(d.velocity[name][0] - value) < 1e-10), name
@@ -70,7 +70,7 @@ def test_column_elevation_still_water():
     """The still-water depth, within 0.5 dx, at columns away from the walls."""
     cfg = _still_water(wave=[0.2, 0.35, 0.5, 0.77])
     sim = sr.Simulation(cfg, threads=1)
-    sim._core.probes_sample_now()
+    sim.sample_probes_now()
     eta = sim.probes.data().eta[0]
     dx = cfg.geometry.dx
     assert np.all(np.abs(eta - cfg.geometry.fill_depth) < 0.5 * dx), eta
@@ -93,7 +93,7 @@ def test_column_elevation_sinusoidal_surface():
     xs = np.linspace(0.0, length, 9)[:-1] + 0.013
     cfg = cfg.with_overrides({"probes.wave": xs.tolist()})
     sim = sr.Simulation(cfg, threads=1, particles=ps)
-    sim._core.probes_sample_now()
+    sim.sample_probes_now()
     eta = sim.probes.data().eta[0]
     exact = depth + amp * np.sin(2 * np.pi * xs / length)
     assert np.all(np.abs(eta - exact) < dx), eta - exact

@@ -270,7 +270,7 @@ def test_synchronised_verlet_carries_the_corrections_to_both_histories():
     the same corrections and the run goes on."""
     cfg = load_case("condition8", quick=True, overrides={"time.integrator": "verlet", "time.verlet_sync": True})
     sim = sr.Simulation(cfg, threads=1)
-    sim._core.advance(1e30, 1200)
+    sim.advance(1e30, 1200)
     fluid = sim.view("kind") == 0
     rho, rho_prev = sim.view("rho")[fluid], sim.view("rho_start")[fluid]
     assert sim.step == 1200

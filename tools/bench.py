@@ -81,22 +81,16 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
 
     cfg = load_case(name, dim=dim, overrides={**VARIANTS[variant], **sets})
     sim = sr.Simulation(cfg, threads=threads)
-    core = sim._core
     if start_run is not None:
         ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(start_run))
-        for key, data in ckpt["arrays"].items():
-            core.view(key)[...] = data
-        a = ckpt["attrs"]
-        core.set_clock(float(a["time"]), float(a["dt"]), float(a["dt_last"]), int(a["step"]))
+        sim.restore_core(ckpt["arrays"], ckpt["attrs"])   # (the list is rebuilt: a warm-up follows)
         if sim.probes is not None and ckpt.get("probes") is not None:
-            sim.probes.restore_state(ckpt["probes"], int(a["step"]))
+            sim.probes.restore_state(ckpt["probes"], int(ckpt["attrs"]["step"]))
     warm = 20
-    core.advance(1e30, warm)   # warm-up: first list build, caches
+    sim.advance(max_steps=warm)   # warm-up: first list build, caches
     if sim.probes is not None:
         sim.probes.flush()
-    timers = hasattr(core, "phase_seconds")   # (a build before the phase timers has none)
-    if timers:
-        core.reset_phase_seconds()
+    sim.reset_phase_seconds()
     t_sim0, s0 = sim.time, sim.step
     t0 = time.perf_counter()
     failed = ""
@@ -110,7 +104,7 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
         while left > 0:   # in calls of at most 200 steps, taking the probe samples as a run does
             k = min(left, 200)
             try:
-                core.advance(1e30, k)
+                sim.advance(max_steps=k)
             except sr.SimulationError as exc:   # a variant unstable from this state: time what ran
                 failed = str(exc)[:60]
                 break
@@ -126,8 +120,8 @@ def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: in
     rate = float(np.max(chunk_rates)) if chunk_rates else 0.0
     median = float(np.median(chunk_rates)) if chunk_rates else 0.0
     evals = EVALUATIONS_PER_STEP[cfg.time.integrator]
-    phases = core.phase_seconds() if timers else {}
-    timed = sum(phases.values()) if timers else float("nan")
+    phases = sim.phase_seconds()
+    timed = sum(phases.values())
     row = {"build": label, "case": name, "dim": cfg.dim, "variant": variant, "threads": threads, "t_start": round(t_sim0, 3),
            "particles": sim.n_particles, "h_over_dx": round(cfg.h / cfg.geometry.dx, 3), "steps": nsteps,
            "steps_per_sim_s": round(nsteps / (sim.time - t_sim0)), "wall_s": round(wall, 2),

@@ -67,7 +67,7 @@ def main() -> None:
     reps = 200
     t0 = time.perf_counter()
     for _ in range(reps):
-        sim._core.probes_sample_now()
+        sim.sample_probes_now()
     per_sample = (time.perf_counter() - t0) / reps
     sim.probes.flush()
 

@@ -40,7 +40,7 @@ def digest(name: str, steps: int, threads: int) -> dict:
     case, quick, dim, overrides = SCENES[name]
     cfg = load_case(case, quick=quick, dim=dim, overrides=overrides or None)
     sim = sr.Simulation(cfg, threads=threads)
-    sim._core.advance(1e30, steps)
+    sim.advance(1e30, steps)
     st = sim.state()
     h = hashlib.sha256()
     for key in ("pos", "vel", "rho"):

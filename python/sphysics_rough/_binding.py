@@ -10,6 +10,8 @@ from __future__ import annotations
 import numpy as np
 
 from . import core as _core
+from . import errors
+from .errors import ConfigError, SimulationError  # noqa: F401  (re-exported)
 
 KERNEL_CODES = {"cubic": 1, "wendland": 2}
 VISCOSITY_CODES = {"artificial": 1, "laminar": 2, "sps": 3, "sps_modified": 4}
@@ -20,12 +22,22 @@ DIAGNOSTIC_NAMES = ("mass", "kinetic_energy", "potential_energy", "momentum_x", 
                     "max_acceleration")
 
 
-class SimulationError(RuntimeError):
-    """A run stopped: blow-up, density outside its window, particle out of the domain."""
-
-
 def _api():
     return _core.sph_api
+
+
+def _call(name: str, *args, error: type = ConfigError, solver=None):
+    """Calls the core routine ``name``: the one place where a core failure (RuntimeError from
+    the f90wrap wrapper, with the routine's errmsg) becomes a package exception. ``error`` is
+    the class for routines that fail one way; advance reads the solver's error code instead."""
+    try:
+        return getattr(_api(), name)(*args)
+    except RuntimeError as exc:
+        message = str(exc).strip()
+        if solver is None:
+            raise error(message) from None
+        raise errors.from_core(int(solver.error_code), message, default=error, step=int(solver.step),
+                               time=float(solver.time)) from None
 
 
 class _OwnedArray:
@@ -47,7 +59,7 @@ class CoreSolver:
 
     # -- storage ------------------------------------------------------------------------
     def resize(self, dim: int, n: int) -> None:
-        _api().api_resize(self._s, int(dim), int(n))
+        _call("api_resize", self._s, int(dim), int(n), error=ConfigError)
 
     def view(self, name: str) -> np.ndarray:
         """Zero-copy numpy view of a particle array (vectors are (dim, n)). The view keeps this
@@ -60,36 +72,24 @@ class CoreSolver:
 
     # -- running ------------------------------------------------------------------------
     def setup(self) -> None:
-        try:
-            _api().api_setup(self._s)
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_setup", self._s, error=ConfigError)
 
     def advance(self, t_end: float, max_steps: int) -> None:
-        try:
-            _api().api_advance(self._s, float(t_end), int(max_steps))
-        except RuntimeError as exc:
-            raise SimulationError(str(exc).strip()) from None
+        _call("api_advance", self._s, float(t_end), int(max_steps), error=SimulationError, solver=self._s)
 
     def evaluate_rates(self) -> None:
         """One force evaluation on the current state, no step (rates in acc, drho, xsph)."""
-        try:
-            _api().api_evaluate_rates(self._s)
-        except RuntimeError as exc:
-            raise SimulationError(str(exc).strip()) from None
+        _call("api_evaluate_rates", self._s, error=SimulationError)
 
     def set_drag_profile(self, z, af) -> None:
         """The bed frontal-area profile a_f(z) of the drag term (uniformly spaced z)."""
         z = np.ascontiguousarray(z, dtype=np.float64)
         af = np.ascontiguousarray(af, dtype=np.float64)
-        try:
-            _api().api_set_drag_profile(self._s, z, af)
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_set_drag_profile", self._s, z, af, error=ConfigError)
 
     def diagnostics(self) -> dict[str, float]:
         out = np.zeros(N_DIAGNOSTICS, dtype=np.float64, order="F")
-        _api().api_diagnostics(self._s, out)
+        _call("api_diagnostics", self._s, out, error=ConfigError)
         return dict(zip(DIAGNOSTIC_NAMES, out.tolist()))
 
     def phase_seconds(self) -> dict[str, float]:
@@ -109,12 +109,9 @@ class CoreSolver:
         vel = np.ascontiguousarray(np.asarray(velocity, dtype=np.float64).ravel())
         wav = np.ascontiguousarray(np.asarray(wave, dtype=np.float64).ravel())
         n_vel, n_wave = len(velocity), len(wave)
-        try:
-            _api().api_probes_setup(self._s, n_vel, vel if vel.size else np.zeros(1), n_wave,
+        _call("api_probes_setup", self._s, n_vel, vel if vel.size else np.zeros(1), n_wave,
                                     wav if wav.size else np.zeros(1), float(interval), float(start),
-                                    float(diameter), float(height), float(lowpass_hz), float(surface_threshold))
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+                                    float(diameter), float(height), float(lowpass_hz), float(surface_threshold), error=ConfigError)
 
     def probes_take(self, dim: int, n_vel: int, n_wave: int) -> dict[str, np.ndarray]:
         """The samples taken since the last call: time, step (m,), vel (m, n_vel, dim),
@@ -122,7 +119,7 @@ class CoreSolver:
         m = int(_api().api_probes_pending(self._s))
         bufs = [np.zeros(max(1, k), dtype=np.float64) for k in (m, m, m * n_vel * dim, m * n_vel, m * n_wave,
                                                                  m * n_wave)]
-        _api().api_probes_take(self._s, *bufs)
+        _call("api_probes_take", self._s, *bufs, error=ConfigError)
         t, step, vel, cov, eta, eta_lp = bufs
         return {"time": t[:m], "step": step[:m].astype(np.int64),
                 "vel": vel[:m * n_vel * dim].reshape(m, n_vel, dim),
@@ -130,10 +127,7 @@ class CoreSolver:
                 "eta": eta[:m * n_wave].reshape(m, n_wave), "eta_lowpass": eta_lp[:m * n_wave].reshape(m, n_wave)}
 
     def probes_sample_now(self) -> None:
-        try:
-            _api().api_probes_sample_now(self._s)
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_probes_sample_now", self._s, error=ConfigError)
 
     def probes_state(self, n_wave: int) -> dict:
         """The probes' carried-over state for a checkpoint: next_k (index of the next scheduled
@@ -142,10 +136,7 @@ class CoreSolver:
         k = max(1, int(n_wave))
         fstate = np.zeros(4 * k, dtype=np.float64)
         fstarted = np.zeros(k, dtype=np.int32)
-        try:
-            next_k, next_time = _api().api_probes_get_state(self._s, fstate, fstarted)
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        next_k, next_time = _call("api_probes_get_state", self._s, fstate, fstarted, error=ConfigError)
         return {"next_k": int(next_k), "next_time": float(next_time),
                 "fstate": fstate.reshape(k, 4)[:n_wave].copy(), "fstarted": fstarted[:n_wave].copy()}
 
@@ -155,16 +146,13 @@ class CoreSolver:
         fstarted = np.asarray(fstarted, dtype=np.int32).ravel()
         if len(fstate) == 0:   # no wave probes: the core keeps one unused slot
             fstate, fstarted = np.zeros((1, 4)), np.zeros(1, dtype=np.int32)
-        try:
-            _api().api_probes_set_state(self._s, int(next_k), np.ascontiguousarray(fstate.ravel()),
-                                        np.ascontiguousarray(fstarted))
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_probes_set_state", self._s, int(next_k), np.ascontiguousarray(fstate.ravel()),
+                                        np.ascontiguousarray(fstarted), error=ConfigError)
 
     def free_surface_divergence(self) -> np.ndarray:
         """div r of every particle, in the core's order (see view("id"))."""
         out = np.zeros(int(self._s.particles.n), dtype=np.float64)
-        _api().api_free_surface_divergence(self._s, out)
+        _call("api_free_surface_divergence", self._s, out, error=ConfigError)
         return out
 
     @property
@@ -195,16 +183,10 @@ class CoreSolver:
     def restore_neighbour_list(self, pos_ref) -> None:
         """Rebuilds the neighbour list of a checkpoint (particle arrays already restored)."""
         ref = np.asfortranarray(pos_ref, dtype=np.float64)
-        try:
-            _api().api_restore_neighbour_list(self._s, ref)
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_restore_neighbour_list", self._s, ref, error=ConfigError)
 
     def set_clock(self, time: float, dt: float, dt_last: float, step: int) -> None:
-        try:
-            _api().api_set_clock(self._s, float(time), float(dt), float(dt_last), int(step))
-        except RuntimeError as exc:
-            raise ValueError(str(exc).strip()) from None
+        _call("api_set_clock", self._s, float(time), float(dt), float(dt_last), int(step), error=ConfigError)
 
 
 def kernel_eval(kernel: str, dim: int, h: float, r) -> tuple[np.ndarray, np.ndarray]:
@@ -214,19 +196,13 @@ def kernel_eval(kernel: str, dim: int, h: float, r) -> tuple[np.ndarray, np.ndar
     r = np.ascontiguousarray(r, dtype=np.float64)
     w = np.zeros_like(r)
     f = np.zeros_like(r)
-    try:
-        _api().api_kernel_eval(KERNEL_CODES[kernel], int(dim), float(h), r, w, f)
-    except RuntimeError as exc:
-        raise ValueError(str(exc).strip()) from None
+    _call("api_kernel_eval", KERNEL_CODES[kernel], int(dim), float(h), r, w, f, error=ConfigError)
     return w, f
 
 
 def set_num_threads(n: int) -> None:
     """OpenMP threads for the following calls (results do not depend on it)."""
-    try:
-        _api().api_set_num_threads(int(n))
-    except RuntimeError as exc:
-        raise ValueError(str(exc).strip()) from None
+    _call("api_set_num_threads", int(n), error=ConfigError)
 
 
 def max_threads() -> int:

@@ -64,12 +64,12 @@ def load_case(name: str, quick: bool = False, overrides: dict | None = None, pre
 
 
 # measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
-# probes) with 2 threads on this project's 2-vCPU machine kind, in particle force evaluations per
-# second at the case's h / dx: 2D condition 8 at dx 5 mm 2.8 M (1.41 M particle-steps/s with the
-# predictor-corrector's two evaluations per step, the README's main job end to end), 3D half width
-# at dx 10 mm 0.48 M (docs/performance.md, 2026-12-15). The cost of an evaluation grows with the
-# neighbours in the support, (h / dx)^dim.
-EXPECTED_EVALUATION_RATE = {2: 2.8e6, 3: 0.48e6}
+# probes, outputs) with 2 threads on this project's 2-vCPU machine kind, in particle force
+# evaluations per second at the case's h / dx, end to end: 2D condition 8 at dx 5 mm 2.3 M (the
+# README's main job, synchronised Verlet, one evaluation per step), 3D half width at dx 10 mm
+# 0.42 M (docs/performance.md, 2026-12-16). The cost of an evaluation grows with the neighbours
+# in the support, (h / dx)^dim.
+EXPECTED_EVALUATION_RATE = {2: 2.3e6, 3: 0.42e6}
 EXPECTED_RATE_H_OVER_DX = {2: 0.92 * math.sqrt(2), 3: 0.92 * math.sqrt(3)}
 EVALUATIONS_PER_STEP = {"predictor_corrector": 2, "symplectic": 2, "verlet": 1}
 

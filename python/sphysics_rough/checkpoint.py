@@ -100,23 +100,20 @@ def checkpoint_path(run_dir: str | Path) -> Path:
 def write_checkpoint(sim, path: str | Path, schedule: Schedule) -> Path:
     """Writes the complete state of ``sim`` (a Simulation) to ``path`` atomically."""
     path = Path(path)
-    core = sim._core
     with io.atomic_h5(path) as fh:
         fh.attrs["format_version"] = FORMAT_VERSION
         fh.attrs["case_toml"] = sim.config.to_toml()
         fh.attrs["dim"] = int(sim.config.dim)
         fh.attrs["n"] = int(sim.n_particles)
-        fh.attrs["time"] = core.time
-        fh.attrs["step"] = core.step
-        fh.attrs["dt"] = core.dt
-        fh.attrs["dt_last"] = core.dt_last
+        for key, value in sim.core_clock().items():
+            fh.attrs[key] = value
         for key in ("next_output", "output_every", "until", "wall_time"):
             fh.attrs[key] = float(getattr(schedule, key))
         fh.attrs["attrs_sha256"] = _attrs_digest({k: fh.attrs[k] for k in fh.attrs})
         grp = fh.create_group("particles")
-        for name in PARTICLE_ARRAYS:
-            _dataset(grp, name, np.asarray(core.view(name)))
-        ref = core.neighbour_reference()
+        for name, view in sim.core_arrays(PARTICLE_ARRAYS).items():
+            _dataset(grp, name, np.asarray(view))
+        ref = sim.neighbour_reference()
         if ref is not None:
             _dataset(fh, "neighbour_reference", ref)
         if sim.probes is not None:   # stores the pending samples first: the file then holds them all
@@ -192,24 +189,15 @@ def restore(sim, ckpt: dict) -> Schedule:
     if int(a["n"]) != sim.n_particles or int(a["dim"]) != sim.config.dim:
         raise ValueError(f"the checkpoint holds {int(a['n'])} particles in {int(a['dim'])}D, the simulation "
                          f"{sim.n_particles} in {sim.config.dim}D")
-    core = sim._core
-    for name, data in ckpt["arrays"].items():
-        view = core.view(name)
-        if view.shape != data.shape:
-            raise ValueError(f"checkpoint array {name!r} has shape {data.shape}, the core {view.shape}")
-        view[...] = data
-    core.set_clock(float(a["time"]), float(a["dt"]), float(a["dt_last"]), int(a["step"]))
-    if ckpt["neighbour_reference"] is not None:
-        core.restore_neighbour_list(ckpt["neighbour_reference"])
+    sim.restore_core(ckpt["arrays"], a, ckpt["neighbour_reference"])
     if sim.probes is not None:
         if ckpt.get("probes") is None:
             raise ValueError("the checkpoint holds no probe state (format_version 1): a case with [probes] "
                              "cannot continue its probe record from it; start the run again")
         sim.probes.restore_state(ckpt["probes"], int(a["step"]))
-    sim._diag_rows = ckpt["diagnostics"].to_dict("records")
     schedule = Schedule(next_output=float(a["next_output"]), output_every=float(a["output_every"]),
                         until=float(a["until"]), wall_time=float(a["wall_time"]))
-    sim._resume_schedule = schedule
+    sim.restore_run(ckpt["diagnostics"], schedule)
     return schedule
 
 

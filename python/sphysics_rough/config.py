@@ -24,6 +24,8 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
+from .errors import ConfigError
+
 GRAVITY = 9.81
 #: the largest run the validation accepts (fluid particles; memory is about 1 kB per particle in 3D)
 MAX_PARTICLES = 5e7
@@ -69,19 +71,19 @@ def _check_value(name: str, value, meta) -> None:
     rule = _rule(meta)
     if meta["choices"] is not None:
         if value not in meta["choices"]:
-            raise ValueError(f"{name} = {value!r} is not allowed: must be {rule}")
+            raise ConfigError(f"{name} = {value!r} is not allowed: must be {rule}")
         return
     values = value if isinstance(value, (list, tuple)) else [value]
     for v in values:
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise ValueError(f"{name} = {value!r} must be a number {rule}")
+            raise ConfigError(f"{name} = {value!r} must be a number {rule}")
         if not math.isfinite(v):
-            raise ValueError(f"{name} = {value!r} must be finite, {rule}")
+            raise ConfigError(f"{name} = {value!r} must be finite, {rule}")
         lo, hi = meta["lo"], meta["hi"]
         bad = (lo is not None and (v < lo or (meta["lo_open"] and v == lo))) or (
             hi is not None and (v > hi or (meta["hi_open"] and v == hi)))
         if bad:
-            raise ValueError(f"{name} = {value!r} is out of range: must be {rule}")
+            raise ConfigError(f"{name} = {value!r} is out of range: must be {rule}")
 
 
 def _check_type(name: str, value, default) -> None:
@@ -100,7 +102,7 @@ def _check_type(name: str, value, default) -> None:
     else:
         ok, want = True, ""
     if not ok:
-        raise ValueError(f"{name} = {value!r} must be {want}")
+        raise ConfigError(f"{name} = {value!r} must be {want}")
 
 
 class _Section:
@@ -121,11 +123,11 @@ class _Section:
     @classmethod
     def from_dict(cls, data: dict, where: str):
         if not isinstance(data, dict):
-            raise ValueError(f"[{where}] must be a table, got {data!r}")
+            raise ConfigError(f"[{where}] must be a table, got {data!r}")
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(data) - names)
         if unknown:
-            raise ValueError(f"unknown parameter(s) {', '.join(where + '.' + u for u in unknown)}: "
+            raise ConfigError(f"unknown parameter(s) {', '.join(where + '.' + u for u in unknown)}: "
                              f"valid names in [{where}] are {', '.join(sorted(names))}")
         return cls(**data)
 
@@ -284,14 +286,14 @@ class ProbesConfig(_Section):
     def validate_probes(self, dim: int) -> None:
         for name in ("velocity", "wave"):
             if not isinstance(getattr(self, name), list):
-                raise ValueError(f"probes.{name} = {getattr(self, name)!r} must be a list of positions")
+                raise ConfigError(f"probes.{name} = {getattr(self, name)!r} must be a list of positions")
         self.velocity_points(dim)
         self.wave_points(dim)
         if self.lowpass_hz > 0 and not self.lowpass_hz < 0.5 / self.interval:
-            raise ValueError(f"probes.lowpass_hz = {self.lowpass_hz!r} is out of range: must be 0 (off) or below the "
+            raise ConfigError(f"probes.lowpass_hz = {self.lowpass_hz!r} is out of range: must be 0 (off) or below the "
                              f"Nyquist frequency 0.5 / probes.interval = {0.5 / self.interval:g} Hz")
         if not self.surface_threshold < dim:
-            raise ValueError(f"probes.surface_threshold = {self.surface_threshold!r} is out of range: must be below "
+            raise ConfigError(f"probes.surface_threshold = {self.surface_threshold!r} is out of range: must be below "
                              f"dim = {dim} (div r of an interior particle)")
 
 
@@ -299,7 +301,7 @@ def _probe_point(name: str, point, n: int) -> list[float]:
     values = [point] if n == 1 and not isinstance(point, (list, tuple)) else point
     if not isinstance(values, (list, tuple)) or len(values) != n or any(
             isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in values):
-        raise ValueError(f"{name} = {point!r} must be {n} finite number(s) "
+        raise ConfigError(f"{name} = {point!r} must be {n} finite number(s) "
                          f"({'x' if n == 1 else '[x, y]' if n == 2 else '[x, y, z]'} in this dimension)")
     return [float(v) for v in values]
 
@@ -369,73 +371,73 @@ class CaseConfig:
     # -- validation -----------------------------------------------------------------------
     def validate(self) -> None:
         if isinstance(self.dim, bool) or not isinstance(self.dim, int) or self.dim not in (2, 3):
-            raise ValueError(f"dim = {self.dim!r} is not allowed: must be 2 or 3")
+            raise ConfigError(f"dim = {self.dim!r} is not allowed: must be 2 or 3")
         for key in ("name", "description"):
             if not isinstance(getattr(self, key), str):
-                raise ValueError(f"{key} = {getattr(self, key)!r} must be a string")
+                raise ConfigError(f"{key} = {getattr(self, key)!r} must be a string")
         if not re.fullmatch(r"[A-Za-z0-9][A-Za-z0-9_.+-]{0,99}", self.name):
-            raise ValueError(f"name = {self.name!r} is not allowed: 1-100 letters, digits and _ . + - , starting "
+            raise ConfigError(f"name = {self.name!r} is not allowed: 1-100 letters, digits and _ . + - , starting "
                              f"with a letter or digit (it names the run folder)")
         for section in (self.geometry, self.physics, self.time, self.bed, self.flow, self.probes):
             section.validate_fields()
         self.probes.validate_probes(self.dim)
         g, ph, t = self.geometry, self.physics, self.time
         if t.integrator == "verlet" and t.verlet_sync and t.cfl > VERLET_SYNC_MAX_CFL:
-            raise ValueError(f"time.cfl = {t.cfl!r} is out of range for the synchronised Verlet step "
+            raise ConfigError(f"time.cfl = {t.cfl!r} is out of range for the synchronised Verlet step "
                              f"(time.verlet_sync): must be <= {VERLET_SYNC_MAX_CFL} (measured: blow-up from 0.3 "
                              f"on); the predictor-corrector takes up to 0.5")
         if len(ph.gravity) != self.dim:
-            raise ValueError(f"physics.gravity = {ph.gravity!r} must have dim = {self.dim} components")
+            raise ConfigError(f"physics.gravity = {ph.gravity!r} must have dim = {self.dim} components")
         if ph.slope > 0 and any(abs(c) > 0 for c in ph.gravity[:-1]):
-            raise ValueError(f"physics.slope = {ph.slope} needs physics.gravity vertical (only the last "
+            raise ConfigError(f"physics.slope = {ph.slope} needs physics.gravity vertical (only the last "
                              f"component non-zero), got {ph.gravity!r}")
         if self.dim == 3 and not g.width > 0:
-            raise ValueError(f"geometry.width = {g.width!r} is out of range: must be > 0 in 3D")
+            raise ConfigError(f"geometry.width = {g.width!r} is out of range: must be > 0 in 3D")
         across = ["length", "fill_depth"] + (["width"] if self.dim == 3 else [])
         if g.type == "dambreak":
             across += ["column_length"] + (["column_width"] if self.dim == 3 and g.column_width > 0 else [])
         for name in across:
             size = getattr(g, name)
             if size / g.dx < 4:
-                raise ValueError(f"geometry.dx = {g.dx!r} is too coarse for geometry.{name} = {size!r}: "
+                raise ConfigError(f"geometry.dx = {g.dx!r} is too coarse for geometry.{name} = {size!r}: "
                                  f"must have at least 4 particles across (dx <= {size / 4:g})")
         if g.type in ("box_tank", "dambreak") and g.fill_depth > g.height:
-            raise ValueError(f"geometry.fill_depth = {g.fill_depth!r} puts fluid outside the tank: "
+            raise ConfigError(f"geometry.fill_depth = {g.fill_depth!r} puts fluid outside the tank: "
                              f"must be <= geometry.height = {g.height!r}")
         if g.type == "dambreak":
             if g.column_length > g.length:
-                raise ValueError(f"geometry.column_length = {g.column_length!r} puts fluid outside the "
+                raise ConfigError(f"geometry.column_length = {g.column_length!r} puts fluid outside the "
                                  f"tank: must be <= geometry.length = {g.length!r}")
             if self.dim == 3 and g.column_width > g.width:
-                raise ValueError(f"geometry.column_width = {g.column_width!r} puts fluid outside the "
+                raise ConfigError(f"geometry.column_width = {g.column_width!r} puts fluid outside the "
                                  f"tank: must be <= geometry.width = {g.width!r}")
         if g.symmetry_y and (self.dim != 3 or g.type not in ("periodic_channel", "rough_channel") or g.periodic_y):
-            raise ValueError(f"geometry.symmetry_y = true must be used with dim = 3, geometry.type = "
+            raise ConfigError(f"geometry.symmetry_y = true must be used with dim = 3, geometry.type = "
                              f"'periodic_channel' or 'rough_channel' and periodic_y = false (got dim = {self.dim}, type = "
                              f"{g.type!r}, periodic_y = {g.periodic_y})")
         if g.periodic_y and g.width < 6 * self.h:
-            raise ValueError(f"geometry.width = {g.width!r} is too narrow for a periodic y axis: must be "
+            raise ConfigError(f"geometry.width = {g.width!r} is too narrow for a periodic y axis: must be "
                              f">= 6 h = {6 * self.h:g} m (three neighbour cells)")
         if g.type == "periodic_channel" and g.length < 6 * self.h:
-            raise ValueError(f"geometry.length = {g.length!r} is too short for a periodic reach: must be "
+            raise ConfigError(f"geometry.length = {g.length!r} is too short for a periodic reach: must be "
                              f">= 6 h = {6 * self.h:g} m (three neighbour cells)")
         if g.boundary_layers * g.dx < 0.5 * self.h:
-            raise ValueError(f"geometry.boundary_layers = {g.boundary_layers} is too thin for h = {self.h:g} m: "
+            raise ConfigError(f"geometry.boundary_layers = {g.boundary_layers} is too thin for h = {self.h:g} m: "
                              f"need boundary_layers >= {math.ceil(0.5 * self.h / g.dx)}")
         if g.type == "rough_channel":
             if self.physics.slope <= 0:
-                raise ValueError(f"physics.slope = {self.physics.slope!r} is out of range: a rough channel is "
+                raise ConfigError(f"physics.slope = {self.physics.slope!r} is out of range: a rough channel is "
                                  f"driven by its slope, must be in (0, 0.5]")
             if self.bed.type != "flat":
                 from .roughness import crest_z
                 above = self.surface - crest_z(self.bed.sphere_diameter, self.bed.layers)
                 if above < 2 * g.dx:
-                    raise ValueError(f"geometry.fill_depth = {g.fill_depth!r} puts the surface {above:.4g} m above "
+                    raise ConfigError(f"geometry.fill_depth = {g.fill_depth!r} puts the surface {above:.4g} m above "
                                      f"the sphere crests: must be at least 2 dx = {2 * g.dx:g} m above them "
                                      f"(fill_depth >= {g.fill_depth - above + 2 * g.dx:.4g} m)")
                 periods = g.length / self.bed.sphere_diameter
                 if abs(periods - round(periods)) > 1e-6:
-                    raise ValueError(f"geometry.length = {g.length!r} must be a whole number of "
+                    raise ConfigError(f"geometry.length = {g.length!r} must be a whole number of "
                                      f"bed.sphere_diameter = {self.bed.sphere_diameter!r} (periodic bed)")
         if ph.pressure_gradient == "corrected_difference" and ph.shifting == 0 and self.geometry.type in (
                 "periodic_channel", "rough_channel"):
@@ -443,17 +445,17 @@ class CaseConfig:
                           "(physics.shifting = 0) is unstable in sheared flow: the difference form has no "
                           "background-pressure repulsion; set physics.shifting (e.g. 4)", stacklevel=2)
         if ph.viscosity in ("laminar", "sps", "sps_modified") and not ph.nu0 > 0:
-            raise ValueError(f"physics.nu0 = {ph.nu0!r} is out of range: must be > 0 for laminar viscosity")
+            raise ConfigError(f"physics.nu0 = {ph.nu0!r} is out of range: must be > 0 for laminar viscosity")
         if t.mls_every > 0 and t.shepard_every > 0:
-            raise ValueError(f"time.mls_every = {t.mls_every} and time.shepard_every = {t.shepard_every}: "
+            raise ConfigError(f"time.mls_every = {t.mls_every} and time.shepard_every = {t.shepard_every}: "
                              f"choose one density filter (set the other to 0)")
         if t.output_every > t.end_time:
-            raise ValueError(f"time.output_every = {t.output_every!r} is out of range: must be <= "
+            raise ConfigError(f"time.output_every = {t.output_every!r} is out of range: must be <= "
                              f"time.end_time = {t.end_time!r}")
         self._validate_resolution_and_sound_speed()
         c0 = self.c0
         if not t.variable_dt and t.dt > 0.5 * self.h / c0:
-            raise ValueError(f"time.dt = {t.dt!r} violates the acoustic limit: must be <= h/(2 c0) = "
+            raise ConfigError(f"time.dt = {t.dt!r} violates the acoustic limit: must be <= h/(2 c0) = "
                              f"{0.5 * self.h / c0:.3g} s (h = {self.h:.3g} m, c0 = {c0:.3g} m/s)")
 
     def _validate_resolution_and_sound_speed(self) -> None:
@@ -464,14 +466,14 @@ class CaseConfig:
         n_est = volume / g.dx ** self.dim
         if n_est > MAX_PARTICLES:
             dx_min = (volume / MAX_PARTICLES) ** (1.0 / self.dim)
-            raise ValueError(f"geometry.dx = {g.dx!r} gives about {n_est:.3g} fluid particles: at most "
+            raise ConfigError(f"geometry.dx = {g.dx!r} gives about {n_est:.3g} fluid particles: at most "
                              f"{MAX_PARTICLES:.0e} are allowed (geometry.dx >= {dx_min:.3g} m for this geometry)")
         if g.type == "rough_channel" and self.flow.initial == "log_law":
             # weak compressibility needs a Mach number <= 0.1 for the fastest initial particle
             from .geometry import log_law_velocity
             u_max = float(log_law_velocity(self, [self.surface])[0])
             if self.c0 < MACH_FACTOR * u_max:
-                raise ValueError(f"physics.c0 = {self.c0:.4g} m/s (explicit or from physics.sound_speed_coefficient) "
+                raise ConfigError(f"physics.c0 = {self.c0:.4g} m/s (explicit or from physics.sound_speed_coefficient) "
                                  f"is too small for the initial flow: must be >= {MACH_FACTOR:g} x the largest "
                                  f"initial speed {u_max:.3g} m/s = {MACH_FACTOR * u_max:.3g} m/s (Mach number <= 0.1)")
 
@@ -483,10 +485,10 @@ class CaseConfig:
                "probes"}
         unknown = sorted(set(data) - top)
         if unknown:
-            raise ValueError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
+            raise ConfigError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
         dim = data.get("dim", 2)
         if isinstance(dim, bool) or not isinstance(dim, int) or dim not in (2, 3):
-            raise ValueError(f"dim = {dim!r} is not allowed: must be 2 or 3 (an integer)")
+            raise ConfigError(f"dim = {dim!r} is not allowed: must be 2 or 3 (an integer)")
         physics = dict(data.get("physics", {}))
         if "gravity" not in physics and dim in (2, 3):
             physics["gravity"] = [0.0] * (dim - 1) + [-GRAVITY]
@@ -514,17 +516,17 @@ class CaseConfig:
             with open(path, "rb") as fh:
                 data = tomllib.load(fh)
         except FileNotFoundError:
-            raise ValueError(f"case file {path} does not exist") from None
+            raise ConfigError(f"case file {path} does not exist") from None
         except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-            raise ValueError(f"case file {path} is not valid TOML: {exc}") from None
+            raise ConfigError(f"case file {path} is not valid TOML: {exc}") from None
         except OSError as exc:
-            raise ValueError(f"case file {path} cannot be read: {exc.strerror or exc}") from None
+            raise ConfigError(f"case file {path} cannot be read: {exc.strerror or exc}") from None
         try:
             if not data:
-                raise ValueError("the file is empty: a case needs at least name and a [geometry] table with type")
+                raise ConfigError("the file is empty: a case needs at least name and a [geometry] table with type")
             geom = data.get("geometry")
             if not isinstance(geom, dict) or "type" not in geom:
-                raise ValueError("no [geometry] table with type = "
+                raise ConfigError("no [geometry] table with type = "
                                  f"{' / '.join(repr(g) for g in GEOMETRIES)}: every case needs one")
             # a resolved case (case.toml of a run, written by to_toml) lists every parameter, those that
             # do not apply included; only files written by hand are held to what applies
@@ -534,14 +536,14 @@ class CaseConfig:
             cfg = cls.from_dict(data)
             for name, table in [("quick", cfg.quick)] + [(f"presets.{k}", v) for k, v in cfg.presets.items()]:
                 if not isinstance(table, dict):
-                    raise ValueError(f"[{name}] must be a table of overrides, got {table!r}")
+                    raise ConfigError(f"[{name}] must be a table of overrides, got {table!r}")
                 try:
                     cfg._apply_table(table)
                 except ValueError as exc:
-                    raise ValueError(f"[{name}]: {exc}") from None
+                    raise ConfigError(f"[{name}]: {exc}") from None
             return cfg
         except ValueError as exc:
-            raise ValueError(f"case file {path}: {exc}") from None
+            raise ConfigError(f"case file {path}: {exc}") from None
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -554,10 +556,10 @@ class CaseConfig:
             target = data
             for p in parts[:-1]:
                 if p not in target or not isinstance(target[p], dict):
-                    raise ValueError(f"unknown parameter {key!r}")
+                    raise ConfigError(f"unknown parameter {key!r}")
                 target = target[p]
             if parts[-1] not in target:
-                raise ValueError(f"unknown parameter {key!r}")
+                raise ConfigError(f"unknown parameter {key!r}")
             target[parts[-1]] = value
         return CaseConfig.from_dict(data)
 
@@ -568,7 +570,7 @@ class CaseConfig:
     def preset(self, name: str) -> "CaseConfig":
         """A named variant from the case's [presets.NAME] table (e.g. "accurate", "3d")."""
         if name not in self.presets:
-            raise ValueError(f"preset = {name!r} is not defined for case {self.name!r}: "
+            raise ConfigError(f"preset = {name!r} is not defined for case {self.name!r}: "
                              f"available presets are {', '.join(self.presets) or 'none'}")
         return self._apply_table(self.presets[name])
 
@@ -626,17 +628,17 @@ def _check_applicable(data: dict) -> None:
         for where, table in tables(section):
             for key in keys:
                 if isinstance(table, dict) and key in table and 3 not in dims:
-                    raise ValueError(f"{section}.{key}{where} applies only to 3D cases (dim = 3), and this case "
+                    raise ConfigError(f"{section}.{key}{where} applies only to 3D cases (dim = 3), and this case "
                                      f"and its presets are 2D: remove it")
     for (section, key), types in _ONLY_FOR.items():
         for where, table in tables(section):
             if isinstance(table, dict) and key in table and gtype not in types:
-                raise ValueError(f"{section}.{key}{where} applies only to geometry.type = "
+                raise ConfigError(f"{section}.{key}{where} applies only to geometry.type = "
                                  f"{' or '.join(repr(t) for t in types)}, not {gtype!r}: remove it")
     for section, types in _SECTIONS_ONLY_FOR.items():
         for where, table in tables(section):
             if table and gtype not in types:
-                raise ValueError(f"[{section}]{where} applies only to geometry.type = "
+                raise ConfigError(f"[{section}]{where} applies only to geometry.type = "
                                  f"{' or '.join(repr(t) for t in types)}, not {gtype!r}: remove it")
 
 

@@ -41,11 +41,12 @@ def estimate(cfg: CaseConfig) -> dict:
         height = max(g.height, g.fill_depth)
     else:   # channels: the water, the bed below the datum, and room above the surface
         height = cfg.surface + 0.5 * g.fill_depth + g.headroom
-    extents = [g.length + walls] + ([g.width + walls] if dim == 3 else []) + [height + walls]
+    width = 0.5 * g.width if getattr(g, "symmetry_y", False) else g.width   # (half width at a symmetry plane)
+    extents = [g.length + walls] + ([width + walls] if dim == 3 else []) + [height + walls]
     lattice = math.prod(max(e / g.dx, 1.0) for e in extents) * (2.0 if g.lattice == "bcc" else 1.0)
     interior = math.prod(max((e - walls) / g.dx, 0.0) for e in extents) * (2.0 if g.lattice == "bcc" else 1.0)
     depth = cfg.surface if g.type == "rough_channel" else g.fill_depth
-    fluid = g.length * depth * (g.width if dim == 3 else 1.0) / g.dx ** dim
+    fluid = g.length * depth * (width if dim == 3 else 1.0) / g.dx ** dim
     particles = min(lattice, fluid + (lattice - interior))
     cells = math.prod(max(e / (2.0 * cfg.h), 1.0) for e in extents)
     lattice_bytes = lattice * (3 * 8 * dim + 4)          # the points, the kept copy, the masks

@@ -160,6 +160,59 @@ class Simulation:
         """Zero-copy view of a core array, in the core's (cell-sorted) order."""
         return self._core.view(name)
 
+    def advance(self, until: float = math.inf, max_steps: int = 2**31 - 1) -> int:
+        """Steps the core to time ``until`` or for ``max_steps`` steps, whichever comes first,
+        without outputs or diagnostics (run() is the loop with them); returns the steps taken."""
+        step0 = self.step
+        self._core.advance(float(until), int(max_steps))
+        return self.step - step0
+
+    def record_diagnostics(self) -> dict:
+        """Appends the diagnostics row of the current state (as run() does at each output)."""
+        return self._record(0.0, 0.0)
+
+    def sample_probes_now(self) -> None:
+        """Takes one probe sample of the current state, outside the probe schedule."""
+        self._core.probes_sample_now()
+
+    def phase_seconds(self) -> dict[str, float]:
+        """Wall seconds spent in each phase of the step loop since the last reset (sph_timers)."""
+        return self._core.phase_seconds()
+
+    def reset_phase_seconds(self) -> None:
+        self._core.reset_phase_seconds()
+
+    # -- the state a checkpoint carries ---------------------------------------------------
+    def core_arrays(self, names) -> dict[str, np.ndarray]:
+        """Views of the named per-particle core arrays, in the core's (cell-sorted) order."""
+        return {name: self._core.view(name) for name in names}
+
+    def core_clock(self) -> dict:
+        core = self._core
+        return {"time": core.time, "step": core.step, "dt": core.dt, "dt_last": core.dt_last}
+
+    def neighbour_reference(self) -> np.ndarray | None:
+        """The positions of the last neighbour-list build (None before the first)."""
+        return self._core.neighbour_reference()
+
+    def restore_core(self, arrays: dict, clock: dict, neighbour_reference=None) -> None:
+        """Overwrites the core's arrays and clock (a checkpoint of the same case) and rebuilds its
+        neighbour list from ``neighbour_reference`` exactly as it was."""
+        core = self._core
+        for name, data in arrays.items():
+            view = core.view(name)
+            if view.shape != data.shape:
+                raise ValueError(f"checkpoint array {name!r} has shape {data.shape}, the core {view.shape}")
+            view[...] = data
+        core.set_clock(float(clock["time"]), float(clock["dt"]), float(clock["dt_last"]), int(clock["step"]))
+        if neighbour_reference is not None:
+            core.restore_neighbour_list(neighbour_reference)
+
+    def restore_run(self, diagnostics: pd.DataFrame, schedule) -> None:
+        """The diagnostics so far and the output schedule of the run a checkpoint continues."""
+        self._diag_rows = diagnostics.to_dict("records")
+        self._resume_schedule = schedule
+
     def evaluate_rates(self) -> None:
         """One force evaluation of the current state without a step: acc, drho, xsph and the
         velocity gradient are refreshed in the core arrays (view them); the SPS stress and eddy

@@ -141,7 +141,7 @@ def run_edge(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS)
         sim = Simulation(cfg, threads=1)
     except ValueError as exc:
         return Outcome(edge, "rejected", str(exc), wall=_time.perf_counter() - t0)
-    first = sim._record(0.0, 0.0)
+    first = sim.record_diagnostics()
     gmag = math.sqrt(sum(c * c for c in cfg.gravity_vector))
     scale = first["max_speed"] + math.sqrt(gmag * cfg.h_swl)
     out = Outcome(edge, "stable", particles=sim.n_particles)
@@ -150,8 +150,8 @@ def run_edge(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS)
     n_chunks = 8
     try:
         for k in range(1, n_chunks + 1):
-            sim._core.advance(run_time * k / n_chunks, max_steps - sim.step)
-            rows.append(sim._record(0.0, 0.0))
+            sim.advance(run_time * k / n_chunks, max_steps - sim.step)
+            rows.append(sim.record_diagnostics())
             if sim.step >= max_steps:
                 break
     except SimulationError as exc:

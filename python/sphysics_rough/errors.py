@@ -1,0 +1,67 @@
+"""The package's exceptions: one class per way a call can fail, so that callers catch what they
+can handle. The core returns an error code (sph_kinds err_*) with its message; the binding
+(sphysics_rough._binding) turns each code into one of these, the only place that does.
+
+- ConfigError (a ValueError): bad input, a parameter out of its range, a combination the core
+  does not build. Every message names the parameter, its value and what is allowed.
+- SimulationError (a RuntimeError): a run stopped because its state failed the core's check,
+  with ``step``, ``time``, ``particle`` (the original id, where one is to blame) and
+  ``quantity``; its subclasses say which check:
+  NonFiniteState (NaN or Inf), DensityOutOfWindow, ParticleLeftDomain, TimeStepCollapse.
+"""
+from __future__ import annotations
+
+import re
+
+
+class ConfigError(ValueError):
+    """Bad input: a parameter, a size or a combination that the core refuses."""
+
+
+class SimulationError(RuntimeError):
+    """A run stopped: its state failed the core's check after a step."""
+
+    quantity = "state"
+
+    def __init__(self, message: str, *, step: int | None = None, time: float | None = None,
+                 particle: int | None = None) -> None:
+        super().__init__(message)
+        self.step, self.time, self.particle = step, time, particle
+
+
+class NonFiniteState(SimulationError):
+    """A position, velocity or density became NaN or Inf (a blow-up)."""
+
+    quantity = "position, velocity or density"
+
+
+class DensityOutOfWindow(SimulationError):
+    """A density left [time.rho_min_ratio, time.rho_max_ratio] x rho0."""
+
+    quantity = "density"
+
+
+class ParticleLeftDomain(SimulationError):
+    """A particle crossed a closed boundary of the domain."""
+
+    quantity = "position"
+
+
+class TimeStepCollapse(SimulationError):
+    """The variable time step fell below its minimum (the flow is blowing up)."""
+
+    quantity = "time step"
+
+
+#: core error code (fortran/sph_kinds.f90, err_*) -> exception class
+CODES = {1: ConfigError, 2: NonFiniteState, 3: DensityOutOfWindow, 4: ParticleLeftDomain, 5: TimeStepCollapse}
+
+
+def from_core(code: int, message: str, *, default: type = ConfigError, step=None, time=None) -> Exception:
+    """The exception for a core error code and message; ``default`` where the code is unknown
+    (a routine that reports failures of one kind only)."""
+    cls = CODES.get(int(code), default) if code else default
+    if issubclass(cls, SimulationError):
+        found = re.search(r"particle (\d+)", message)
+        return cls(message, step=step, time=time, particle=int(found.group(1)) if found else None)
+    return cls(message)
