@@ -32,11 +32,12 @@ loop_bodies = files(
   'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
   'fortran/sph_list_build_body.inc', 'fortran/sph_kernel_shape_body.inc', 'fortran/sph_kernel_eval.inc',
   'fortran/sph_neighbour_loop_begin.inc', 'fortran/sph_neighbour_loop_end.inc', 'fortran/sph_pair_walk.inc',
-  'fortran/sph_density_relax_body.inc')
+  'fortran/sph_density_relax_body.inc', 'fortran/sph_mls_body.inc')
 specialised_src = custom_target('specialisations',
   input: [files('fortran/specialisations.toml')] + loop_bodies,
   output: ['sph_forces_specialised.f90', 'sph_boundaries_specialised.f90', 'sph_density_filter_specialised.f90',
-           'sph_neighbours_specialised.f90', 'sph_kernels_specialised.f90', 'sph_density_relaxation_specialised.f90'],
+           'sph_neighbours_specialised.f90', 'sph_kernels_specialised.f90', 'sph_density_relaxation_specialised.f90',
+           'sph_mls_filter_specialised.f90'],
   depend_files: files('tools/gen_specialisations.py'),
   command: [py, files('tools/gen_specialisations.py'), '@INPUT0@', '@OUTDIR@', '@OUTPUT@'])
 core_src += specialised_src

@@ -395,7 +395,12 @@ contains
           call no_specialisation('kernel average', errmsg); return
         end if
       end if
-      if (every_nth(s%step, s%opt%mls_interval)) call mls_filter(s%particles, s%grid, s%kernel)
+      if (every_nth(s%step, s%opt%mls_interval)) then
+        call mls_filter(s%particles, s%grid, s%kernel, ierr)
+        if (ierr /= 0) then
+          call no_specialisation('MLS density filter', errmsg); return
+        end if
+      end if
       if (verlet_synced(s)) call carry_density_change(s%particles)
       call eos_update(s%eos, s%particles)
       call lap(s, phase_density_filter, t)
