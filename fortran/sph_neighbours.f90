@@ -30,6 +30,7 @@ module sph_neighbours
   private
   public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image, grid_seam_pair_kept
   public :: grid_restore_list
+  public :: grid_point_images, grid_point_image, grid_point_cells, grid_point_r2
 
   !> Skin of the Verlet list as a fraction of the support 2h: 10 % gives ~21 % (2D) extra
   !> candidates against a rebuild only every skin/2 of motion.
@@ -388,5 +389,84 @@ contains
     g%list_valid = .true.
     p%pos(:, 1:p%n) = pos_now
   end subroutine grid_restore_list
+
+  ! The point form of the pair walk (sph_pair_walk.inc is the particle form): the particles near a
+  ! point x (a probe) are those of the 3^dim cells around it and, within 2h of a symmetry plane,
+  ! around its mirror image, at the minimum-image distance. Used by the probes (sph_probes).
+
+  !> 2 where x lies within 2h of the symmetry plane (its mirror image counts too), else 1.
+  pure integer function grid_point_images(g, x, h) result(n_images)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(max_dim), h
+    n_images = 1
+    if (g%sym_axis > 0) then
+      if (g%sym_coord - x(g%sym_axis) < 2.0_wp * h) n_images = 2
+    end if
+  end function grid_point_images
+
+  !> The point itself (image 1) or its reflection in the symmetry plane (image 2, sgn = -1).
+  pure subroutine grid_point_image(g, x, image, xi, sgn)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(max_dim)
+    integer, intent(in) :: image
+    real(wp), intent(out) :: xi(max_dim), sgn
+    xi = x
+    sgn = 1.0_wp
+    if (image == 2) then
+      xi(g%sym_axis) = 2.0_wp * g%sym_coord - x(g%sym_axis)
+      sgn = -1.0_wp
+    end if
+  end subroutine grid_point_image
+
+  !> The (1-based) cells around point x: 3^dim of them, wrapped on periodic axes, clipped
+  !> at the edges of non-periodic ones.
+  pure subroutine grid_point_cells(g, x, cells, ncells)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(max_dim)
+    integer, intent(out) :: cells(27), ncells
+    integer :: ic(max_dim), jc(max_dim), o1, o2, o3, lo(max_dim), hi(max_dim), d
+    logical :: ok
+    call grid_cell_coords(g, x, ic)
+    lo = 0
+    hi = 0
+    lo(1:g%dim) = -1
+    hi(1:g%dim) = 1
+    ncells = 0
+    do o3 = lo(3), hi(3)
+      do o2 = lo(2), hi(2)
+        do o1 = lo(1), hi(1)
+          jc = ic + [o1, o2, o3]
+          ok = .true.
+          do d = 1, g%dim
+            if (jc(d) < 0 .or. jc(d) >= g%nc(d)) then
+              if (g%periodic(d) == 1) then
+                jc(d) = modulo(jc(d), g%nc(d))
+              else
+                ok = .false.
+              end if
+            end if
+          end do
+          if (.not. ok) cycle
+          ncells = ncells + 1
+          cells(ncells) = 1 + jc(1) + g%nc(1) * (jc(2) + g%nc(2) * jc(3))
+        end do
+      end do
+    end do
+  end subroutine grid_point_cells
+
+  !> |x - y|^2 with the minimum image on periodic axes (inv_period = 0 elsewhere).
+  pure real(wp) function grid_point_r2(g, x, y, dim) result(r2)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(max_dim), y(:)
+    integer, intent(in) :: dim
+    integer :: d
+    real(wp) :: dd
+    r2 = 0.0_wp
+    do d = 1, dim
+      dd = x(d) - y(d)
+      dd = dd - g%period(d) * anint(dd * g%inv_period(d))
+      r2 = r2 + dd * dd
+    end do
+  end function grid_point_r2
 
 end module sph_neighbours

@@ -36,7 +36,8 @@ module sph_probes
   use sph_options, only: options_t
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
-  use sph_neighbours, only: grid_t, grid_cell_coords
+  use sph_neighbours, only: grid_t, grid_point_images, grid_point_image, grid_point_cells, &
+                            grid_point_r2
   implicit none
   private
   public :: probes_t, probes_setup, probes_due, probes_sample, probes_take, free_surface_divergence
@@ -470,13 +471,13 @@ contains
     integer :: image, j, cells(27), ncells, c
     den = 0.0_wp
     num = 0.0_wp
-    do image = 1, n_images(g, x, ker)
-      call image_point(g, x, image, xi, sgn)
-      call sweep_cells(g, xi, cells, ncells)
+    do image = 1, grid_point_images(g, x, ker%h)
+      call grid_point_image(g, x, image, xi, sgn)
+      call grid_point_cells(g, xi, cells, ncells)
       do c = 1, ncells
         do j = g%cell_start(cells(c)), g%cell_start(cells(c) + 1) - 1
           if (p%kind(j) /= kind_fluid) cycle
-          r2 = min_image_r2(g, xi, p%pos(:, j), p%dim)
+          r2 = grid_point_r2(g, xi, p%pos(:, j), p%dim)
           if (r2 >= ker%support2) cycle
           call kernel_eval(ker, sqrt(r2), w, f)
           vw = p%mass(j) / p%rho(j) * w
@@ -501,12 +502,12 @@ contains
     divr = 0.0_wp
     x3 = 0.0_wp
     x3(1:p%dim) = x(1:p%dim)
-    do image = 1, n_images(g, x3, ker)
-      call image_point(g, x3, image, xi, sgn)
-      call sweep_cells(g, xi, cells, ncells)
+    do image = 1, grid_point_images(g, x3, ker%h)
+      call grid_point_image(g, x3, image, xi, sgn)
+      call grid_point_cells(g, xi, cells, ncells)
       do c = 1, ncells
         do j = g%cell_start(cells(c)), g%cell_start(cells(c) + 1) - 1
-          r2 = min_image_r2(g, xi, p%pos(:, j), p%dim)
+          r2 = grid_point_r2(g, xi, p%pos(:, j), p%dim)
           if (r2 >= ker%support2 .or. r2 == 0.0_wp) cycle
           call kernel_eval(ker, sqrt(r2), w, f)
           divr = divr - p%mass(j) / p%rho(j) * r2 * f
@@ -514,81 +515,5 @@ contains
       end do
     end do
   end function point_divergence
-
-  !> 2 where x lies within 2h of the symmetry plane (its mirror image counts too), else 1.
-  integer function n_images(g, x, ker)
-    type(grid_t), intent(in) :: g
-    real(wp), intent(in) :: x(max_dim)
-    type(kernel_t), intent(in) :: ker
-    n_images = 1
-    if (g%sym_axis > 0) then
-      if (g%sym_coord - x(g%sym_axis) < 2.0_wp * ker%h) n_images = 2
-    end if
-  end function n_images
-
-  !> The point itself (image 1) or its reflection in the symmetry plane (image 2, sgn = -1).
-  pure subroutine image_point(g, x, image, xi, sgn)
-    type(grid_t), intent(in) :: g
-    real(wp), intent(in) :: x(max_dim)
-    integer, intent(in) :: image
-    real(wp), intent(out) :: xi(max_dim), sgn
-    xi = x
-    sgn = 1.0_wp
-    if (image == 2) then
-      xi(g%sym_axis) = 2.0_wp * g%sym_coord - x(g%sym_axis)
-      sgn = -1.0_wp
-    end if
-  end subroutine image_point
-
-  !> The (1-based) cells around point x: 3^dim of them, wrapped on periodic axes, clipped
-  !> at the edges of non-periodic ones.
-  pure subroutine sweep_cells(g, x, cells, ncells)
-    type(grid_t), intent(in) :: g
-    real(wp), intent(in) :: x(max_dim)
-    integer, intent(out) :: cells(27), ncells
-    integer :: ic(max_dim), jc(max_dim), o1, o2, o3, lo(max_dim), hi(max_dim), d
-    logical :: ok
-    call grid_cell_coords(g, x, ic)
-    lo = 0
-    hi = 0
-    lo(1:g%dim) = -1
-    hi(1:g%dim) = 1
-    ncells = 0
-    do o3 = lo(3), hi(3)
-      do o2 = lo(2), hi(2)
-        do o1 = lo(1), hi(1)
-          jc = ic + [o1, o2, o3]
-          ok = .true.
-          do d = 1, g%dim
-            if (jc(d) < 0 .or. jc(d) >= g%nc(d)) then
-              if (g%periodic(d) == 1) then
-                jc(d) = modulo(jc(d), g%nc(d))
-              else
-                ok = .false.
-              end if
-            end if
-          end do
-          if (.not. ok) cycle
-          ncells = ncells + 1
-          cells(ncells) = 1 + jc(1) + g%nc(1) * (jc(2) + g%nc(2) * jc(3))
-        end do
-      end do
-    end do
-  end subroutine sweep_cells
-
-  !> |x - y|^2 with the minimum image on periodic axes (inv_period = 0 elsewhere).
-  pure real(wp) function min_image_r2(g, x, y, dim) result(r2)
-    type(grid_t), intent(in) :: g
-    real(wp), intent(in) :: x(max_dim), y(:)
-    integer, intent(in) :: dim
-    integer :: d
-    real(wp) :: dd
-    r2 = 0.0_wp
-    do d = 1, dim
-      dd = x(d) - y(d)
-      dd = dd - g%period(d) * anint(dd * g%inv_period(d))
-      r2 = r2 + dd * dd
-    end do
-  end function min_image_r2
 
 end module sph_probes
