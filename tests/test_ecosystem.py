@@ -263,3 +263,12 @@ def test_example_script_runs(tmp_path):
     assert proc.returncode == 0, proc.stderr[-1000:]
     assert "U = " in proc.stdout and "probes: u" in proc.stdout
     assert (tmp_path / "ex" / "example_profile.png").is_file()
+
+
+def test_xdmf_carries_eddy_viscosity_and_free_surface(c8_run):
+    import xml.etree.ElementTree as ET
+    run, _ = c8_run
+    root = ET.parse(run / export.XDMF_NAME).getroot()
+    grid = root.find("Domain").find("Grid").findall("Grid")[-1]
+    names = {a.get("Name") for a in grid.findall("Attribute")}
+    assert {"eddy_viscosity", "free_surface", "div_r", "pressure", "density", "u", "w", "kind"} <= names
