@@ -138,6 +138,9 @@ py.install_sources(
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')
 install_subdir('data', install_dir: py.get_install_dir() / 'sphysics_rough')
 
-# Pure-Fortran unit tests (built on demand by `meson test`).
+# Pure-Fortran unit tests (built on demand by `meson test --suite fortran`; tests/test_fortran_units.py
+# runs them).
 test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
-  link_with: core_lib, dependencies: [omp_dep], build_by_default: false))
+  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
+test('fortran_core', executable('test_core', 'ftest/test_core.f90',
+  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
