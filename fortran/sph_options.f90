@@ -56,6 +56,10 @@ module sph_options
     real(wp) :: sps_depth = 0.0_wp          !< modified SPS: flow depth above the datum [m]
     real(wp) :: sps_blend = 1.0_wp          !< modified SPS: blend factor f of the mixing length
     real(wp) :: sps_wake = 0.2_wp           !< modified SPS: Coles wake strength in l_m
+    !> modified SPS in 3D: y of the side walls' faces; l_m <= kappa x the distance to the nearer
+    !> (no limit where they lie at -/+ huge: 2D, periodic y, or the option off)
+    real(wp) :: sps_wall_y_lo = -huge(1.0_wp)
+    real(wp) :: sps_wall_y_hi = huge(1.0_wp)
     real(wp) :: drag_cd = 0.0_wp            !< bed drag coefficient C_D (0: no bed drag)
     real(wp) :: wall_drag_cd = 0.0_wp       !< side-wall drag coefficient (0: none)
     real(wp) :: wall_drag_thickness = 0.0_wp !< side-wall drag layer thickness [m]

@@ -76,6 +76,9 @@ contains
       p%nu_t(i) = l * l * smag
       if (modified) then
         lm = opt%sps_blend * mixing_length(p%pos(d, i), opt%sps_datum, opt%sps_depth, opt%sps_wake)
+        ! a side wall bounds the eddies as the bed does: l_m <= kappa x the distance to it (3D)
+        if (d == 3) lm = min(lm, kappa * max(min(p%pos(2, i) - opt%sps_wall_y_lo, opt%sps_wall_y_hi - p%pos(2, i)), &
+                                             0.0_wp))
         if (lm > l_smag) p%nu_t(i) = lm * lm * p%rwork(p%n + i)
       end if
       ci_term = (2.0_wp / 3.0_wp) * opt%sps_ci * dl * dl * smag * smag

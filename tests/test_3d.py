@@ -109,3 +109,24 @@ def test_symmetry_plane_reflects_crossing_particles():
     vel[1, k] = 2.0                               # heading through it
     sim.run(until=sim.time + 3 * sim.dt, progress=False)
     assert sim.view("pos")[1].max() <= 0.03      # nobody ends on the far side of the plane
+
+
+def test_side_walls_limit_the_mixing_length_in_3d():
+    """The modified SPS's mixing length is at most kappa x the distance to the nearer side wall:
+    from the same state, nu_t is smaller next to the wall and unchanged in the middle."""
+    from sphysics_rough.case import load_case
+    nu_t = {}
+    for walls in (False, True):
+        cfg = load_case("condition8", dim=3, overrides={
+            "geometry.dx": 0.02, "geometry.length": 0.2, "probes.velocity": [], "probes.wave": [],
+            "physics.sps_side_walls": walls})
+        sim = sr.Simulation(cfg, threads=1)
+        for _ in range(3):   # the eddy viscosity follows the strain rate of the evaluation before
+            sim.evaluate_rates()
+        y, kind = sim.view("pos")[1].copy(), sim.view("kind").copy()
+        nu_t[walls] = sim.view("nu_t").copy()
+    fluid = kind == 0
+    near, far = fluid & (y < 0.03), fluid & (y > 0.05)
+    assert near.any() and far.any()
+    assert np.all(nu_t[True][near] <= nu_t[False][near]) and (nu_t[True][near] < nu_t[False][near]).any()
+    assert np.array_equal(nu_t[True][far], nu_t[False][far])

@@ -122,6 +122,10 @@ class Simulation:
         o.sps_wake = ph.sps_wake
         o.sps_datum = cfg.datum
         o.sps_depth = cfg.geometry.fill_depth
+        g = cfg.geometry
+        if cfg.dim == 3 and ph.sps_side_walls and g.type in ("periodic_channel", "rough_channel") and not g.periodic_y:
+            o.sps_wall_y_lo = 0.0                                   # the wall faces at y = 0 and y = width;
+            o.sps_wall_y_hi = 1e300 if g.symmetry_y else g.width    # a symmetry plane is no wall
         o.drag_cd = 0.0
         o.wall_drag_cd = 0.0
         self._drag_table = None
