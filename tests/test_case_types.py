@@ -53,3 +53,15 @@ def test_a_name_that_cannot_name_a_run_folder_is_refused(name):
     data["name"] = name
     with pytest.raises(ValueError, match="name = .* is not allowed"):
         CaseConfig.from_dict(data).validate()
+
+
+def test_a_run_case_toml_from_an_older_version_still_reads(tmp_path):
+    """A run's case.toml lists every parameter; one written before a parameter existed (fewer
+    keys) is still read as a resolved case, without the check of keys that apply."""
+    from sphysics_rough.case import load_case
+    text = load_case("condition8").to_toml().replace("headroom = 0.0\n", "")   # an older, shorter file
+    path = tmp_path / "case.toml"
+    path.write_text(text)
+    with pytest.raises(ValueError, match="applies only to 3D"):
+        CaseConfig.from_toml(path)          # as a hand-written case: geometry.width in 2D
+    assert CaseConfig.from_toml(path, resolved=True).geometry.width == pytest.approx(0.459)

@@ -25,7 +25,7 @@ def run_row(run: Path) -> dict:
     """The run's summary recomputed from its diagnostics with the current code (the window and
     particle counts from its summary.json)."""
     saved = json.loads((run / "summary.json").read_text())
-    cfg = CaseConfig.from_toml(run / "case.toml")
+    cfg = CaseConfig.from_toml(run / "case.toml", resolved=True)
     s = summary(cfg, io.read_diagnostics(run), saved["average_from_s"])
     steady = s["steady_since_s"]
     return {

@@ -25,7 +25,7 @@ from sphysics_rough.reference import rough_log_law
 
 
 def row(run: Path) -> tuple[dict, pd.DataFrame]:
-    cfg = CaseConfig.from_toml(run / "case.toml")
+    cfg = CaseConfig.from_toml(run / "case.toml", resolved=True)
     prof = pd.read_csv(run / "velocity_profile.csv")
     summ = json.loads((run / "summary.json").read_text())
     fl, h = cfg.flow, cfg.geometry.fill_depth
@@ -47,7 +47,7 @@ def main() -> None:
     args = ap.parse_args()
     rows, profs = zip(*(row(r) for r in args.runs))
     table = pd.DataFrame(rows).sort_values("C_D")
-    cfg = CaseConfig.from_toml(args.runs[0] / "case.toml")
+    cfg = CaseConfig.from_toml(args.runs[0] / "case.toml", resolved=True)
     fl, h = cfg.flow, cfg.geometry.fill_depth
     fig, (a1, a2) = subplots(1, 2, figsize=(11, 4.5))
     for r, prof in sorted(zip(rows, profs), key=lambda t: t[0]["C_D"]):

@@ -509,10 +509,12 @@ class CaseConfig:
         )
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "CaseConfig":
+    def from_toml(cls, path: str | Path, resolved: bool = False) -> "CaseConfig":
         """A case file, checked as a whole: it must parse, hold a [geometry] table with its type,
         use only keys that apply to its geometry and dimension (or to a preset's dimension), and
-        its [quick] and [presets] tables must apply cleanly. Every error names the file."""
+        its [quick] and [presets] tables must apply cleanly. Every error names the file.
+        ``resolved``: the case.toml of a run (every parameter listed, those that do not apply
+        included), read without the applicability check."""
         path = Path(path)
         try:
             with open(path, "rb") as fh:
@@ -532,7 +534,7 @@ class CaseConfig:
                                  f"{' / '.join(repr(g) for g in GEOMETRIES)}: every case needs one")
             # a resolved case (case.toml of a run, written by to_toml) lists every parameter, those that
             # do not apply included; only files written by hand are held to what applies
-            resolved = set(geom) == {f.name for f in dataclasses.fields(GeometryConfig)}
+            resolved = resolved or set(geom) == {f.name for f in dataclasses.fields(GeometryConfig)}
             if not resolved:
                 _check_applicable(data)
             cfg = cls.from_dict(data)

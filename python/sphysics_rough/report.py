@@ -45,7 +45,7 @@ def _run_dir(run: str | Path) -> Path:
 def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     """The report's numbers (a flat dict) and the tables behind the figures."""
     run_dir = _run_dir(run)
-    cfg = CaseConfig.from_toml(run_dir / "case.toml")
+    cfg = CaseConfig.from_toml(run_dir / "case.toml", resolved=True)
     data = read_probes(probes_path(run))
     if len(data.time) < 2:
         raise ValueError(f"{probes_path(run)} holds {len(data.time)} samples: too few for a report")
