@@ -65,11 +65,16 @@ contains
     allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n), stat=st(3))
     stat = maxval(abs(st))
     if (stat /= 0) then
-      if (allocated(p%pos)) deallocate(p%pos, p%vel, p%acc, p%xsph, p%vel_visc, p%pos_start, p%vel_start, &
-                                       p%vel_grad, p%sps_tau, p%nu_t)
-      if (allocated(p%rho)) deallocate(p%rho, p%mass, p%press, p%sound, p%p_over_rho2, p%drho, p%visc_rate, &
-                                       p%rho_start, p%rwork)
-      if (allocated(p%kind)) deallocate(p%kind, p%id, p%iwork, p%shift)
+      ! a failed multi-object allocate may leave some of its objects allocated: free each one
+      call free2(p%pos); call free2(p%vel); call free2(p%acc); call free2(p%xsph); call free2(p%vel_visc)
+      call free2(p%pos_start); call free2(p%vel_start); call free2(p%vel_grad); call free2(p%sps_tau)
+      call free2(p%shift)
+      call free1(p%nu_t); call free1(p%rho); call free1(p%mass); call free1(p%press); call free1(p%sound)
+      call free1(p%p_over_rho2); call free1(p%drho); call free1(p%visc_rate); call free1(p%rho_start)
+      call free1(p%rwork)
+      if (allocated(p%kind)) deallocate(p%kind)
+      if (allocated(p%id)) deallocate(p%id)
+      if (allocated(p%iwork)) deallocate(p%iwork)
       p%n = 0
       return
     end if
@@ -81,6 +86,17 @@ contains
     p%id = [(i - 1, i = 1, n)]
     p%iwork = 0
     p%shift = 0
+  contains
+
+    subroutine free1(a)
+      real(wp), allocatable, intent(inout) :: a(:)
+      if (allocated(a)) deallocate(a)
+    end subroutine free1
+
+    subroutine free2(a)
+      real(wp), allocatable, intent(inout) :: a(:, :)
+      if (allocated(a)) deallocate(a)
+    end subroutine free2
   end subroutine particles_alloc
 
   !> Reorders every per-particle array in place: new(k) = old(order(k)).

@@ -272,3 +272,26 @@ def test_xdmf_carries_eddy_viscosity_and_free_surface(c8_run):
     grid = root.find("Domain").find("Grid").findall("Grid")[-1]
     names = {a.get("Name") for a in grid.findall("Attribute")}
     assert {"eddy_viscosity", "free_surface", "div_r", "pressure", "density", "u", "w", "kind"} <= names
+
+
+def test_verdict_with_sparse_outputs_and_a_window_off_the_output_times():
+    cfg = load_case("condition8")
+    t = np.arange(0.0, 30.0 + 1e-9, 2.5)
+    flat = pd.DataFrame({"time": t, "bulk_u": 0.43 + 0.0002 * np.sin(t)})
+    v = uniform_flow.verdict(cfg, flat, 14.0)   # (14 s is not an output time)
+    assert v["steady"], v["verdict"]
+    few = uniform_flow.verdict(cfg, flat[flat.time <= 20.0], 17.0)   # 2 outputs in 17-20 s
+    assert not few["steady"] and "too few for a trend" in few["verdict"]
+
+
+@pytest.mark.parametrize("text, value", [(".5", 0.5), ("5.", 5.0), ("007", 7), ("1e-3", 1e-3), ("-2", -2)])
+def test_set_numbers_beyond_toml(text, value):
+    assert cli.parse_value(text) == value
+
+
+def test_resume_of_a_run_from_before_the_side_wall_limit_keeps_its_physics():
+    from sphysics_rough import checkpoint
+    cfg = load_case("condition8", dim=3)
+    old_toml = cfg.to_toml().replace("sps_side_walls = true\n", "")
+    assert checkpoint.config_of({"case_toml": old_toml}).physics.sps_side_walls is False
+    assert checkpoint.config_of({"case_toml": cfg.to_toml()}).physics.sps_side_walls is True

@@ -290,11 +290,18 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
         return 2
     with lock:
         try:
-            sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides, ckpt=ckpt)
+            # read again under the lock: a run that ended meanwhile may have left a newer checkpoint
+            sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides,
+                                              expected_name=str(ckpt_name(ckpt)))
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)
             return 2
         return _continue_run(args, sim, schedule, run_dir, until)
+
+
+def ckpt_name(ckpt: dict) -> str:
+    """The case name stored in a checkpoint."""
+    return checkpoint.config_of(ckpt).name
 
 
 def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) -> int:

@@ -47,8 +47,19 @@ def _digest(array) -> str:
     return hashlib.sha256(str(a.dtype).encode() + str(a.shape).encode() + a.tobytes()).hexdigest()
 
 
+def _canonical(value) -> str:
+    """One text per value whatever numpy or h5py hands back (np.float64 vs float, bytes vs str)."""
+    if isinstance(value, bytes):
+        value = value.decode()
+    if isinstance(value, (np.floating, float)):
+        return float(value).hex()
+    if isinstance(value, (np.integer, int)):
+        return str(int(value))
+    return str(value)
+
+
 def _attrs_digest(attrs) -> str:
-    text = "\n".join(f"{k}={attrs[k]!r}" for k in _HASHED_ATTRS if k in attrs)
+    text = "\n".join(f"{k}={_canonical(attrs[k])}" for k in _HASHED_ATTRS if k in attrs)
     return hashlib.sha256(text.encode()).hexdigest()
 
 
@@ -176,8 +187,13 @@ def read_checkpoint(path: str | Path) -> dict:
 
 
 def config_of(ckpt: dict) -> CaseConfig:
-    """The resolved configuration the checkpointed run used."""
-    return CaseConfig.from_dict(tomllib.loads(ckpt["case_toml"]))
+    """The resolved configuration the checkpointed run used. Parameters added since it was
+    written take the value that reproduces the old run (not the new default): a resume
+    continues the physics it started with."""
+    data = tomllib.loads(ckpt["case_toml"])
+    physics = data.setdefault("physics", {})
+    physics.setdefault("sps_side_walls", False)   # (added 2026-12-16; earlier runs had no limit)
+    return CaseConfig.from_dict(data)
 
 
 def restore(sim, ckpt: dict) -> Schedule:

@@ -8,6 +8,7 @@ the quotes may be left out where nothing else could be meant.
 from __future__ import annotations
 
 import argparse
+import math
 
 try:
     import tomllib
@@ -31,6 +32,13 @@ def parse_value(text: str):
     text = text.strip()
     if text.lower() in ("true", "false"):
         return text.lower() == "true"
+    for number in (int, float):   # also the forms TOML refuses: .5, 5., 007
+        try:
+            value = number(text)
+            if number is int or math.isfinite(value) or text.lower() in ("inf", "+inf", "-inf", "nan"):
+                return value
+        except ValueError:
+            pass
     try:
         return tomllib.loads(f"value = {text}")["value"]
     except tomllib.TOMLDecodeError:

@@ -619,8 +619,15 @@ def _check_applicable(data: dict) -> None:
     the model silently leaves out is a result the user did not ask for. A 3D-only key is allowed
     in a 2D case when one of its presets (or [quick]) makes it 3D."""
     gtype = data["geometry"]["type"]
-    variants = [data.get("quick", {})] + list((data.get("presets") or {}).values())
-    dims = {data.get("dim", 2)} | {v.get("dim") for v in variants if isinstance(v, dict) and "dim" in v}
+    presets = data.get("presets") or {}
+    if not isinstance(presets, dict):
+        raise ConfigError(f"[presets] must be a table of named variants, got {presets!r}")
+    variants = [data.get("quick", {})] + list(presets.values())
+    dim_values = [data.get("dim", 2)] + [v["dim"] for v in variants if isinstance(v, dict) and "dim" in v]
+    for d in dim_values:
+        if isinstance(d, bool) or not isinstance(d, int) or d not in (2, 3):
+            raise ConfigError(f"dim = {d!r} is not allowed: must be 2 or 3 (an integer)")
+    dims = set(dim_values)
 
     def tables(section):
         yield "", data.get(section)

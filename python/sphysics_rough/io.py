@@ -70,10 +70,17 @@ DIAGNOSTIC_UNITS = {
 }
 
 
-def _umask() -> int:
+def _read_umask() -> int:
     mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()   # read once: setting it to read it is not thread-safe
+
+
+def _umask() -> int:
+    return _UMASK
 
 
 def label(dataset: h5py.Dataset, units: str, long_name: str) -> h5py.Dataset:
@@ -158,7 +165,11 @@ def run_lock(run_dir: str | Path):
         yield
         return
     path = run_dir / LOCK_NAME
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o666)
+    except OSError as exc:
+        raise ValueError(f"{run_dir}: cannot take the run folder's lock {path} ({exc.strerror}): the folder must "
+                         f"be writable by this user") from None
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -166,9 +177,15 @@ def run_lock(run_dir: str | Path):
         os.close(fd)
         raise ValueError(f"{run_dir} is in use by another run (process {other}): wait for it to end, or "
                          f"choose another --out") from None
+    except OSError as exc:
+        os.close(fd)
+        raise ValueError(f"{run_dir}: cannot lock {path} ({exc.strerror})") from None
     try:
-        os.ftruncate(fd, 0)
-        os.write(fd, str(os.getpid()).encode())
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, str(os.getpid()).encode())
+        except OSError:
+            pass   # (the pid is only for the message of a refused second run)
         _HELD_LOCKS.add(key)
         yield
     finally:
@@ -189,6 +206,8 @@ def check_not_truncated(path: str | Path, what: str) -> None:
         raise ValueError(f"{path}: not an HDF5 file, cannot be read as a {what} file")
     version, size_of_offsets = head[8], head[9]
     if version not in (2, 3) or size_of_offsets not in (4, 8):
+        return
+    if head[11] & 0x04:   # marked open by an SWMR writer (live, or killed): its EOF may run ahead
         return
     start = 12 + 2 * size_of_offsets   # base address, superblock extension address, then end of file
     eof = int.from_bytes(head[start:start + size_of_offsets], "little")

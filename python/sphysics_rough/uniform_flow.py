@@ -61,6 +61,8 @@ def steadiness(diag: pd.DataFrame, cfg: CaseConfig, window: float = MIN_WINDOW,
     for k in range(len(t)):
         if len(t) and t[-1] - t[k] >= window - 1e-9:
             dudt[k], change[k] = window_trend(t[k:], u[k:])
+            if not np.isfinite(change[k]):
+                continue   # too few outputs in the window for a trend: not judged
             ustar = np.sqrt(max(g * s * h - h * dudt[k], 0.0))
             steady[k] = bool(abs(change[k]) < tolerance and abs(ustar / ustar0 - 1.0) < STEADY_USTAR)
     ustar_total = np.sqrt(np.clip(g * s * h - h * dudt, 0.0, None))
@@ -93,15 +95,19 @@ def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
     ustar = float(np.sqrt(max(g * s * h - h * dudt, 0.0))) if np.isfinite(dudt) else float("nan")
     window = f"t = {average_from:.4g}-{t_end:.4g} s"
     out = {"steady": False, "steady_since_s": since, "trend_m_s2": dudt, "window_change": change}
-    if not t_end - average_from >= MIN_WINDOW - 1e-9 or not np.isfinite(change):
+    if not t_end - average_from >= MIN_WINDOW - 1e-9:
         return {**out, "verdict": f"steadiness not judged: the averaging window {window} is shorter than "
                                   f"{MIN_WINDOW:g} s"}
+    if not np.isfinite(change):
+        return {**out, "verdict": f"steadiness not judged: the averaging window {window} holds {len(late)} "
+                                  f"outputs, too few for a trend (output more often)"}
     reasons = []
     if abs(change) >= STEADY_CHANGE:
         reasons.append(f"U changes by {100 * change:+.2f} % across it (trend {1000 * dudt:+.3g} mm/s per s)")
     if abs(ustar / ustar0 - 1.0) >= STEADY_USTAR:
         reasons.append(f"u*_total = {ustar:.4g} m/s is {100 * (ustar / ustar0 - 1.0):+.1f} % from sqrt(g h S)")
-    if not reasons and (since is None or since > average_from + 1e-9):
+    first = float(late.time.iloc[0])   # the window's first output (average_from need not be one)
+    if not reasons and (since is None or since > first + 1e-9):
         reasons.append("a later part of it is not steady")
     if not reasons:
         return {**out, "steady": True, "verdict": f"steady over the averaging window {window} (steady since "
