@@ -167,7 +167,7 @@ def _lateral_probes(tau_shape, seed=0, samples=4000):
                      np.zeros((samples, 0)))
     stats = analysis.velocity_statistics(data, detrend=True)
     bed = analysis.bed_shear_reynolds(stats, cfg.datum, height=0.012, rho=1000.0)
-    return report._secondary_cells(data, bed, cfg)
+    return report._secondary_cells(bed, analysis.bed_shear_noise(data, cfg.datum, height=0.012, rho=1000.0), cfg)
 
 
 def test_secondary_cells_from_noise_are_not_counted():

@@ -79,10 +79,6 @@ def _read_umask() -> int:
 _UMASK = _read_umask()   # read once: setting it to read it is not thread-safe
 
 
-def _umask() -> int:
-    return _UMASK
-
-
 def label(dataset: h5py.Dataset, units: str, long_name: str) -> h5py.Dataset:
     """Sets the CF-style ``units`` and ``long_name`` attributes of a dataset."""
     dataset.attrs["units"] = units
@@ -136,7 +132,7 @@ def _replacing(path: str | Path):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix="." + path.name + ".", suffix=".tmp", dir=path.parent)
     os.close(fd)
-    os.chmod(tmp, 0o666 & ~_umask())   # mkstemp's 0600 would hide results from colleagues
+    os.chmod(tmp, 0o666 & ~_UMASK)   # mkstemp's 0600 would hide results from colleagues
     try:
         yield tmp
         with open(tmp, "rb+") as raw:

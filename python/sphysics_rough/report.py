@@ -107,7 +107,8 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
         centre = bed.iloc[[int(np.argmax(bed.y))]] if "y" in bed else bed
         out["u_star_reynolds"] = float(np.sqrt(max(float(centre.tau_b.mean()), 0.0) / rho))
     if cfg.dim == 3 and len(bed) >= 3:
-        out.update(_secondary_cells(late, bed, cfg))
+        tables["bed_shear_noise"] = analysis.bed_shear_noise(late, datum, height=0.012, rho=rho)
+        out.update(_secondary_cells(bed, tables["bed_shear_noise"], cfg))
 
     # surface
     out.update(eta_mean=float("nan"), eta_rms=float("nan"), sigma=float("nan"), L0=float("nan"))
@@ -160,12 +161,11 @@ def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float) -> pd.DataF
         return None
 
 
-def _secondary_cells(data: ProbeData, bed: pd.DataFrame, cfg: CaseConfig) -> dict:
+def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) -> dict:
     """The count of secondary cells from the lateral bed shear, and whether the undulation stands
     out of the noise: its rms about the mean must exceed twice the mean standard error of tau_b
     (batch means over 4 sub-windows); otherwise the count is not stated ("not resolved")."""
     cells = analysis.secondary_cells(bed.y, bed.tau_b, cfg.geometry.width)
-    noise = analysis.bed_shear_noise(data, cfg.datum, height=0.012, rho=cfg.physics.rho0)
     spread = float(np.std(bed.tau_b.to_numpy()))
     se = float(noise.tau_b_se.mean()) if len(noise) else float("nan")
     resolved = bool(np.isfinite(se) and spread > 2.0 * se)
@@ -398,7 +398,7 @@ def plot_bed_shear(out: dict, tables: dict, path: Path) -> list[Path]:
     ax.set_ylabel("tau_b / tau_0")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    noise = analysis.bed_shear_noise(tables["data"], cfg.datum, height=0.012, rho=cfg.physics.rho0)
+    noise = tables.get("bed_shear_noise", pd.DataFrame())
     if len(noise) == len(bed):
         ax.errorbar(bed.y / cfg.geometry.fill_depth, bed.tau_b / tau0, yerr=2 * noise.tau_b_se / tau0, fmt="none",
                     ecolor="C0", alpha=0.5, label="+-2 standard errors (batch means)")

@@ -80,11 +80,12 @@ def steady_since(table: pd.DataFrame) -> float | None:
     return float(judged.time.iloc[unsteady[-1] + 1]) if len(unsteady) else float(judged.time.iloc[0])
 
 
-def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
+def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float, table: pd.DataFrame | None = None) -> dict:
     """The steadiness verdict of the averaging window [average_from, end]: steady when the window
     itself and every later judged window are steady (see steadiness); with the window's trend, its
-    change, u*_total, steady_since_s, and one sentence, which every output prints as it is."""
-    table = steadiness(diag, cfg)
+    change, u*_total, steady_since_s, and one sentence, which every output prints as it is.
+    ``table``: steadiness(diag, cfg) where the caller has it already."""
+    table = steadiness(diag, cfg) if table is None else table
     since = steady_since(table)
     late = table[table.time >= average_from - 1e-9]
     t_end = float(table.time.iloc[-1]) if len(table) else float("nan")
@@ -149,7 +150,7 @@ def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
     against Table 3.1; both bulk velocities of the table, U and Q / (B h), are given."""
     table = steadiness(diag, cfg)
     late = table[table.time >= average_from - 1e-9]
-    judged = verdict(cfg, diag, average_from)
+    judged = verdict(cfg, diag, average_from, table)
     dudt = judged["trend_m_s2"]
     if not np.isfinite(dudt) and len(table) >= 2 and len(late):   # a window too short for a trend:
         rate = np.gradient(table.bulk_u.to_numpy(), table.time.to_numpy())   # the local rate at its outputs
