@@ -43,6 +43,9 @@ specialised_src = custom_target('specialisations',
 core_src += specialised_src
 
 fortran_flags = ['-fno-fast-math']
+# the pair pass writes a dozen component-major scratch columns whose distance the compiler knows
+# only at run time: let it check all of them at loop entry instead of giving up on vectorising
+fortran_flags += meson.get_compiler('fortran').get_supported_arguments('--param=vect-max-version-for-alias-checks=64')
 if get_option('native')
   # wider vectors for the pair loops; no contraction into FMA, so every result stays bitwise the
   # one of the portable build (tools/state_digest.py)

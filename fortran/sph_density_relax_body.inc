@@ -16,7 +16,7 @@ logical :: seam_i, keep
 logical, parameter :: walk_seam_rule = .false.
 ! the pair walk's compacted entries (sph_pair_walk.inc)
 integer :: jl(g%max_nb)
-real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb)
+real(wp) :: drl(g%max_nb, ndim), r2l(g%max_nb)
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
@@ -44,7 +44,7 @@ do i = 1, n
       w_sum = w_sum + w
       ! the kernel-weighted centroid of the neighbours, r_j - r_i = -dr (a mirror image's vector
       ! reflected back into i's frame)
-      cen = cen - w * sgn * drl(:, k)
+      cen = cen - w * sgn * drl(k, :)
     end do
   end do
   offset = sqrt(sum(cen**2)) / (w_sum * ker%h)

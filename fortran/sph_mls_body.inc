@@ -18,7 +18,7 @@ logical :: seam_i, keep, singular
 ! upstream's MLS sweep has no seam quirk of its own here (as before the walk)
 logical, parameter :: walk_seam_rule = .false.
 integer :: jl(g%max_nb)
-real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb)
+real(wp) :: drl(g%max_nb, ndim), r2l(g%max_nb)
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
@@ -53,7 +53,7 @@ do i = 1, n
         j = jl(k)
         if (kind(j) /= kind_fluid) cycle
         call kernel_eval(ker, sqrt(r2l(k)), w, f)
-        dr = sgn * drl(:, k)     ! back in i's true frame
+        dr = sgn * drl(k, :)     ! back in i's true frame
         if (pass == 1) then
           vw = mass(j) / rho(j) * w
           pv(1) = 1.0_wp

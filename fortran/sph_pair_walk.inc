@@ -2,7 +2,7 @@
 ! the listed neighbours of particle i seen from its image `image` (1: i itself over its normal
 ! entries; 2, near a symmetry plane: i reflected at the plane over its mirror entries),
 ! compacted to the m entries inside the kernel support:
-!   jl(1:m) the neighbour indices, drl(:, 1:m) = x_image - x_j with the minimum image across a
+!   jl(1:m) the neighbour indices, drl(1:m, :) = x_image - x_j with the minimum image across a
 !   periodic seam, r2l(1:m) = |dr|^2;
 !   xi the image's position, sgn the signs that bring the image's vectors back into i's frame.
 ! With walk_seam_rule, upstream SPHysics' seam quirk drops the seam pairs that its cell sweep
@@ -35,7 +35,7 @@ do k = k_lo, k_hi
   end if
   r2 = sum(dr * dr)
   jl(m + 1) = j
-  drl(:, m + 1) = dr
+  drl(m + 1, :) = dr
   r2l(m + 1) = r2
   if (r2 < ker%support2 .and. keep) m = m + 1
 end do

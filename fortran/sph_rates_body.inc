@@ -22,14 +22,14 @@ real(wp), intent(inout) :: strain_avg(n)
 ! particle shifting: shift, velocity and density corrections (sph_shifting)
 real(wp), intent(inout) :: shift_out(2 * ndim + 1, n)
 
+integer, parameter :: lanes = pair_lanes
 integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
 real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
 ! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
-real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), vj
-real(wp) :: t_grad(ndim * ndim, merge(g%max_nb, 1, pair_kind >= pair_sps_stress))
+real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), vj, gw_b
 logical :: seam_i, keep
 real(wp) :: img(ndim)
 ! pressure_form = 1 only: sum_j V_j (P_j - P_i) grad W and the correction matrix (per image, then total)
@@ -40,11 +40,28 @@ logical :: diff_form
 real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r, clump
 real(wp) :: shift(ndim), nrm(ndim), len_n, len_s
 logical :: do_avg, do_shift, walk_seam_rule
-! per-thread scratch of the three passes, one slot per list entry
-integer :: jl(g%max_nb)
-real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb), t_drho(g%max_nb), t_acc(ndim, g%max_nb), t_xsph(ndim, g%max_nb), &
-            t_f(g%max_nb), ddt, drho_h, &
-            t_vmax(g%max_nb)
+! per-thread scratch of the passes, one slot per list entry, component-major (structure of arrays)
+! so that the pair pass reads and writes unit-stride data and the compiler vectorises it; the
+! slots past the m pairs, up to a multiple of `lanes`, hold zero-weight padding
+integer :: jl(g%max_nb + lanes - 1)
+real(wp) :: drl(g%max_nb + lanes - 1, ndim), r2l(g%max_nb + lanes - 1), t_drho(g%max_nb + lanes - 1), &
+            t_acc(g%max_nb + lanes - 1, ndim), t_xsph(g%max_nb + lanes - 1, ndim), t_f(g%max_nb + lanes - 1), &
+            t_vmax(g%max_nb + lanes - 1), ddt, drho_h
+! the neighbours' fields gathered into their list slots (the pair pass's only indirect loads);
+! n_fluid is 1 for a fluid neighbour, 0 for a wall or a padding slot
+real(wp) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndim), n_mass(g%max_nb + lanes - 1), &
+            n_rho(g%max_nb + lanes - 1), n_pr(g%max_nb + lanes - 1), n_vol(g%max_nb + lanes - 1), &
+            n_fluid(g%max_nb + lanes - 1), n_sound(g%max_nb + lanes - 1), n_nu_t(g%max_nb + lanes - 1), &
+            n_tau(g%max_nb + lanes - 1)
+! The sums over the pairs: `lanes` interleaved partial sums per quantity (slot k feeds lane
+! mod(k - 1, lanes) + 1), added as (1 + 2) + (3 + 4) at the end. The lanes are independent, so the
+! compiler vectorises them, and the order of the additions is fixed in the source: the result is
+! the same whatever the vector width (native or portable build) and the number of threads.
+integer :: k0, l, mp
+real(wp) :: l_drho(lanes), l_acc(lanes, ndim), l_xsph(lanes, ndim), l_grad(lanes, ndim * ndim), &
+            l_pg(lanes, ndim), l_ps(lanes, ndim), l_kgc(lanes, ndim * ndim), l_num(lanes), l_den(lanes), l_s(lanes), &
+            l_gc(lanes, ndim), l_gn(lanes, ndim), l_div(lanes), l_gu(lanes, ndim * ndim), l_grho(lanes, ndim), &
+            l_gw(lanes, ndim), l_vj(lanes), l_t(lanes)
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
@@ -60,7 +77,10 @@ do_shift = prm%shift%active
 !$omp          do_avg, do_shift, walk_seam_rule) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
 !$omp   private(pg_img, kgc_img, pg_i, kgc_i, vol_j, pdiff, ps_img, ps_i, det_i, wdiff, t_w) &
-!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, t_grad, t_f, ddt, drho_h, keep, img) &
+!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, gw_b, t_f, ddt, drho_h, keep, img) &
+!$omp   private(n_vel, n_vvisc, n_mass, n_rho, n_pr, n_vol, n_fluid, n_sound, n_nu_t, n_tau) &
+!$omp   private(k0, l, mp, l_drho, l_acc, l_xsph, l_grad, l_pg, l_ps, l_kgc, l_num, l_den, l_gc, l_gn, l_div, l_gu) &
+!$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
 !$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
 !$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, seam_i)
@@ -108,82 +128,119 @@ do i = 1, n
       if (pair_kind >= pair_sps_stress) tau_i = sps_tau(:, i) * sgn2
     end if
     if (kind(i) == kind_fluid) then
-      ! pass 2: the pair terms, independent per pair so the compiler can vectorise
+      ! pass 1: the neighbours' fields into their slots
       do k = 1, m
         j = jl(k)
-        dr = drl(:, k)
+        do a = 1, ndim
+          n_vel(k, a) = vel(a, j)
+          n_vvisc(k, a) = vel_visc(a, j)
+        end do
+        n_mass(k) = mass(j)
+        n_rho(k) = rho(j)
+        n_pr(k) = p_over_rho2(j)
+        n_vol(k) = vol(j)
+        n_fluid(k) = merge(1.0_wp, 0.0_wp, kind(j) == kind_fluid)
+        if (pair_kind == pair_artificial) n_sound(k) = sound(j)
+        if (pair_kind == pair_sps_eddy) then
+          n_nu_t(k) = nu_t(j)
+          n_tau(k) = sps_tau(1, j)
+        end if
+      end do
+      ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
+      ! vectorises it (the same operations in the same order per pair as a scalar loop: bitwise)
+      do k = 1, m
         r2 = r2l(k)
         r = sqrt(r2)
         q = r * ker%inv_h
         include 'sph_kernel_eval.inc'
-        gradw = f * dr
-        dv = vi - vel(:, j)
+        do a = 1, ndim
+          dr(a) = drl(k, a)
+          gradw(a) = f * dr(a)
+          dv(a) = vi(a) - n_vel(k, a)
+          ! viscous terms see the wall's no-slip ghost velocity (vel_visc = vel for fluid)
+          dvv(a) = vi(a) - n_vvisc(k, a)
+        end do
         ! continuity: d rho_i/dt = sum_j m_j v_ij . grad_i W_ij
-        t_drho(k) = mass(j) * sum(dv * gradw)
-        ! viscous terms see the wall's no-slip ghost velocity (vel_visc = vel for fluid)
-        dvv = vi - vel_visc(:, j)
+        t_drho(k) = n_mass(k) * sum(dv * gradw)
         vdotr = sum(dvv * dr)
         inv_r2eta = 1.0_wp / (r2 + prm%eta2)
-        inv_rho_bar = 2.0_wp / (rho_i + rho(j))
+        inv_rho_bar = 2.0_wp / (rho_i + n_rho(k))
         ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
-        coef = pr_i + p_over_rho2(j)
+        coef = pr_i + n_pr(k)
         select case (pair_kind)
         case (pair_artificial)
           ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
           ! min() instead of a branch: receding pairs add exactly zero
           mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
-          coef = coef - prm%alpha * 0.5_wp * (c_i + sound(j)) * mu * inv_rho_bar
-          t_acc(:, k) = (mass(j) * coef) * gradw
+          coef = coef - prm%alpha * 0.5_wp * (c_i + n_sound(k)) * mu * inv_rho_bar
+          do a = 1, ndim
+            t_acc(k, a) = (n_mass(k) * coef) * gradw(a)
+          end do
         case (pair_laminar)
           ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
           lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
-          t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv
+          do a = 1, ndim
+            t_acc(k, a) = (n_mass(k) * coef) * gradw(a) - (n_mass(k) * lam) * dvv(a)
+          end do
         case (pair_sps_eddy)
           ! laminar + SPS in eddy-viscosity form: the eddy viscosity joins nu0 in the Lo & Shao pair
           ! term (which acts on v_ij itself, so it also damps row-by-row slip that the gradient
           ! cannot see) and the SPS stress is isotropic, tau = t I, a pressure-like term:
           ! + sum_j m_j (t_i/rho_i^2 + t_j/rho_j^2) grad W (sph_turbulence)
-          lam = 2.0_wp * (prm%nu0 + prm%nu_t_weight * (nu_t(i) + nu_t(j))) * inv_rho_bar * sum(dr * gradw) * inv_r2eta
-          t_acc(:, k) = (mass(j) * (coef - (tau_i(1) + sps_tau(1, j)))) * gradw - (mass(j) * lam) * dvv
-          ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
-          vj = vol(j)
-          do b = 1, ndim
-            do a = 1, ndim
-              t_grad(a + ndim * (b - 1), k) = -vj * dvv(a) * gradw(b)
-            end do
+          lam = 2.0_wp * (prm%nu0 + prm%nu_t_weight * (nu_t(i) + n_nu_t(k))) * inv_rho_bar * sum(dr * gradw) &
+                * inv_r2eta
+          do a = 1, ndim
+            t_acc(k, a) = (n_mass(k) * (coef - (tau_i(1) + n_tau(k)))) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
         case default
           ! laminar + SPS in stress form: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W
           ! (sph_turbulence), the eddy viscosity acting through the stress alone
           lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          j = jl(k)
           do a = 1, ndim
             stress(a) = 0.0_wp
             do b = 1, ndim
               stress(a) = stress(a) + (tau_i(a + ndim * (b - 1)) + sps_tau(a + ndim * (b - 1), j)) * gradw(b)
             end do
           end do
-          t_acc(:, k) = (mass(j) * coef) * gradw - (mass(j) * lam) * dvv - mass(j) * stress
-          ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
-          vj = vol(j)
-          do b = 1, ndim
-            do a = 1, ndim
-              t_grad(a + ndim * (b - 1), k) = -vj * dvv(a) * gradw(b)
-            end do
+          do a = 1, ndim
+            t_acc(k, a) = (n_mass(k) * coef) * gradw(a) - (n_mass(k) * lam) * dvv(a) - n_mass(k) * stress(a)
           end do
         end select
         ! XSPH (Monaghan 1989): v_hat_i = -sum_j m_j v_ij W_ij / rho_bar
-        t_xsph(:, k) = (mass(j) * w * inv_rho_bar) * dv
+        do a = 1, ndim
+          t_xsph(k, a) = (n_mass(k) * w * inv_rho_bar) * dv(a)
+        end do
         t_vmax(k) = vdotr * inv_r2eta
         t_f(k) = f
         t_w(k) = w
+      end do
+      ! padding up to a whole number of lanes: every term of these slots is exactly zero
+      mp = lanes * ((m + lanes - 1) / lanes)
+      do k = m + 1, mp
+        jl(k) = i
+        drl(k, :) = 0.0_wp
+        r2l(k) = 0.0_wp
+        t_drho(k) = 0.0_wp
+        t_acc(k, :) = 0.0_wp
+        t_xsph(k, :) = 0.0_wp
+        t_vmax(k) = 0.0_wp
+        t_f(k) = 0.0_wp
+        t_w(k) = 0.0_wp
+        n_vel(k, :) = 0.0_wp
+        n_vvisc(k, :) = 0.0_wp
+        n_mass(k) = 0.0_wp
+        n_rho(k) = rho_i
+        n_pr(k) = 0.0_wp
+        n_vol(k) = 0.0_wp
+        n_fluid(k) = 0.0_wp
       end do
       ! optional terms in loops of their own, so that the pair pass above stays branch-free
       if (prm%tensile) then
         ! tensile correction (Monaghan 2000): + m_j (R_i + R_j) (W / W(dp))^4 in the pressure coefficient
         do k = 1, m
-          j = jl(k)
-          t_acc(:, k) = t_acc(:, k) + (mass(j) * (tensile_r(pr_i) + tensile_r(p_over_rho2(j))) &
-                        * (t_w(k) * prm%inv_w_dp)**4 * t_f(k)) * drl(:, k)
+          t_acc(k, :) = t_acc(k, :) + (n_mass(k) * (tensile_r(pr_i) + tensile_r(n_pr(k))) &
+                        * (t_w(k) * prm%inv_w_dp)**4 * t_f(k)) * drl(k, :)
         end do
       end if
       if (prm%delta > 0.0_wp) then
@@ -191,85 +248,160 @@ do i = 1, n
         ! minus its hydrostatic part (Fourtakas et al. 2019) so that it does not flatten the
         ! hydrostatic profile: + delta h c0 sum_j 2 (rho_ji - rho^H_ji) r_ji.grad W / (r^2+eta^2) V_j
         do k = 1, m
-          j = jl(k)
-          if (kind(j) /= kind_fluid) cycle
-          drho_h = prm%rho0_g_over_c2 * drl(ndim, k)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
-          ddt = prm%delta_h_c0 * 2.0_wp * (rho(j) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
-                / (r2l(k) + prm%eta2) * vol(j)
-          t_drho(k) = t_drho(k) + ddt
+          drho_h = prm%rho0_g_over_c2 * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
+          ddt = prm%delta_h_c0 * 2.0_wp * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
+                / (r2l(k) + prm%eta2) * n_vol(k)
+          t_drho(k) = t_drho(k) + ddt * n_fluid(k)
         end do
       end if
-      ! pass 3: the sums, in list order
-      do k = 1, m
-        drho_i = drho_i + t_drho(k)
-        acc_i = acc_i - sgn * t_acc(:, k)
-        xsph_i = xsph_i - sgn * t_xsph(:, k)
-        vmax_i = max(vmax_i, t_vmax(k))
+      ! the sums (lanes: see the declarations)
+      l_drho = 0.0_wp
+      l_acc = 0.0_wp
+      l_xsph = 0.0_wp
+      !GCC$ novector
+      do k0 = 0, mp - lanes, lanes
+        do l = 1, lanes
+          l_drho(l) = l_drho(l) + t_drho(k0 + l)
+          vmax_i = max(vmax_i, t_vmax(k0 + l))
+        end do
+        do a = 1, ndim
+          do l = 1, lanes
+            l_acc(l, a) = l_acc(l, a) + t_acc(k0 + l, a)
+            l_xsph(l, a) = l_xsph(l, a) + t_xsph(k0 + l, a)
+          end do
+        end do
+      end do
+      drho_i = drho_i + lane_total(l_drho)
+      do a = 1, ndim
+        acc_i(a) = acc_i(a) - sgn(a) * lane_total(l_acc(:, a))
+        xsph_i(a) = xsph_i(a) - sgn(a) * lane_total(l_xsph(:, a))
       end do
       if (pair_kind >= pair_sps_stress) then
-        do k = 1, m
-          grad_i = grad_i + sgn2 * t_grad(:, k)
+        ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
+        l_grad = 0.0_wp
+        !GCC$ novector
+        do k0 = 0, mp - lanes, lanes
+          do b = 1, ndim
+            do l = 1, lanes
+              l_gw(l, 1) = t_f(k0 + l) * drl(k0 + l, b)
+            end do
+            do a = 1, ndim
+              do l = 1, lanes
+                l_grad(l, a + ndim * (b - 1)) = l_grad(l, a + ndim * (b - 1)) &
+                                                - n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1)
+              end do
+            end do
+          end do
+        end do
+        do a = 1, ndim * ndim
+          grad_i(a) = grad_i(a) + sgn2(a) * lane_total(l_grad(:, a))
         end do
       end if
       if (diff_form) then
         ! S = sum_j V_j (P_j - P_i) grad_i W_ij and M = -sum_j V_j f r_ij (x) r_ij (= I in a full
         ! support), so that M^-1 S is exact for a linear pressure field
-        pg_img = 0.0_wp
-        kgc_img = 0.0_wp
-        ps_img = 0.0_wp
-        do k = 1, m
-          j = jl(k)
-          vol_j = vol(j)
-          pdiff = vol_j * (p_over_rho2(j) * rho(j) * rho(j) - pr_i * rho_i * rho_i)
-          pg_img = pg_img + (pdiff * t_f(k)) * drl(:, k)
-          ps_img = ps_img + (mass(j) * (pr_i + p_over_rho2(j)) * t_f(k)) * drl(:, k)
+        l_pg = 0.0_wp
+        l_ps = 0.0_wp
+        l_kgc = 0.0_wp
+        !GCC$ novector
+        do k0 = 0, mp - lanes, lanes
+          do l = 1, lanes
+            k = k0 + l
+            l_t(l) = n_vol(k) * (n_pr(k) * n_rho(k) * n_rho(k) - pr_i * rho_i * rho_i) * t_f(k)
+            l_vj(l) = n_mass(k) * (pr_i + n_pr(k)) * t_f(k)
+            l_s(l) = n_vol(k) * t_f(k)
+          end do
+          do a = 1, ndim
+            do l = 1, lanes
+              l_pg(l, a) = l_pg(l, a) + l_t(l) * drl(k0 + l, a)
+              l_ps(l, a) = l_ps(l, a) + l_vj(l) * drl(k0 + l, a)
+            end do
+          end do
           do b = 1, ndim
             do a = 1, ndim
-              kgc_img(a + ndim * (b - 1)) = kgc_img(a + ndim * (b - 1)) - vol_j * t_f(k) * drl(a, k) * drl(b, k)
+              do l = 1, lanes
+                l_kgc(l, a + ndim * (b - 1)) = l_kgc(l, a + ndim * (b - 1)) - l_s(l) * drl(k0 + l, a) * drl(k0 + l, b)
+              end do
             end do
           end do
         end do
-        pg_i = pg_i + sgn * pg_img
-        ps_i = ps_i + sgn * ps_img
-        kgc_i = kgc_i + sgn2 * kgc_img
+        do a = 1, ndim
+          pg_i(a) = pg_i(a) + sgn(a) * lane_total(l_pg(:, a))
+          ps_i(a) = ps_i(a) + sgn(a) * lane_total(l_ps(:, a))
+        end do
+        do a = 1, ndim * ndim
+          kgc_i(a) = kgc_i(a) + sgn2(a) * lane_total(l_kgc(:, a))
+        end do
       end if
       if (do_avg) then
         ! the modified SPS: Shepard average of the strain rate over the fluid neighbours (sph_turbulence)
-        do k = 1, m
-          j = jl(k)
-          if (kind(j) /= kind_fluid) cycle
-          vol_j = vol(j) * t_w(k)
-          num_s = num_s + vol_j * strain(j)
-          den_s = den_s + vol_j
+        l_num = 0.0_wp
+        l_den = 0.0_wp
+        !GCC$ novector
+        do k0 = 0, mp - lanes, lanes
+          do l = 1, lanes
+            k = k0 + l
+            l_vj(l) = n_vol(k) * t_w(k) * n_fluid(k)
+            l_num(l) = l_num(l) + l_vj(l) * strain(jl(k))
+            l_den(l) = l_den(l) + l_vj(l)
+          end do
         end do
+        num_s = num_s + lane_total(l_num)
+        den_s = den_s + lane_total(l_den)
       end if
       if (do_shift) then
         ! particle shifting (sph_shifting): the concentration gradient with the anti-clumping factor
         ! (walls count, so fluid is not shifted into them), the plain gradient and the divergence of
         ! position for the free-surface test, and the fluid's velocity and density gradients for the
         ! first-order corrections; a mirror image's vectors are reflected back (sgn)
-        do k = 1, m
-          j = jl(k)
-          vol_j = vol(j)
-          gradw = sgn * (t_f(k) * drl(:, k))
-          clump = 1.0_wp + 0.2_wp * (t_w(k) * prm%shift%inv_w_dx)**4
-          grad_c = grad_c + (vol_j * clump) * gradw
-          grad_n = grad_n + vol_j * gradw
-          div_r = div_r - vol_j * t_f(k) * r2l(k)
-          if (kind(j) /= kind_fluid) cycle
-          do b = 1, ndim
-            do a = 1, ndim
-              grad_u(a, b) = grad_u(a, b) + vol_j * sgn(a) * (vel(a, j) - vi(a)) * gradw(b)
+        l_gc = 0.0_wp
+        l_gn = 0.0_wp
+        l_div = 0.0_wp
+        l_gu = 0.0_wp
+        l_grho = 0.0_wp
+        !GCC$ novector
+        do k0 = 0, mp - lanes, lanes
+          do l = 1, lanes
+            k = k0 + l
+            ! clump (the anti-clumping factor) times V_j, and V_j for the fluid only
+            l_t(l) = n_vol(k) * (1.0_wp + 0.2_wp * (t_w(k) * prm%shift%inv_w_dx)**4)
+            l_vj(l) = n_vol(k) * n_fluid(k)
+            l_div(l) = l_div(l) - n_vol(k) * t_f(k) * r2l(k)
+          end do
+          do a = 1, ndim
+            do l = 1, lanes
+              l_gw(l, a) = sgn(a) * (t_f(k0 + l) * drl(k0 + l, a))
+              l_gc(l, a) = l_gc(l, a) + l_t(l) * l_gw(l, a)
+              l_gn(l, a) = l_gn(l, a) + n_vol(k0 + l) * l_gw(l, a)
+              l_grho(l, a) = l_grho(l, a) + l_vj(l) * (n_rho(k0 + l) - rho_i) * l_gw(l, a)
             end do
           end do
-          grad_rho = grad_rho + vol_j * (rho(j) - rho_i) * gradw
+          do b = 1, ndim
+            do a = 1, ndim
+              do l = 1, lanes
+                l_gu(l, a + ndim * (b - 1)) = l_gu(l, a + ndim * (b - 1)) &
+                                              + l_vj(l) * sgn(a) * (n_vel(k0 + l, a) - vi(a)) * l_gw(l, b)
+              end do
+            end do
+          end do
+        end do
+        div_r = div_r + lane_total(l_div)
+        do a = 1, ndim
+          grad_c(a) = grad_c(a) + lane_total(l_gc(:, a))
+          grad_n(a) = grad_n(a) + lane_total(l_gn(:, a))
+          grad_rho(a) = grad_rho(a) + lane_total(l_grho(:, a))
+        end do
+        do b = 1, ndim
+          do a = 1, ndim
+            grad_u(a, b) = grad_u(a, b) + lane_total(l_gu(:, a + ndim * (b - 1)))
+          end do
         end do
       end if
     else
       ! boundary particles: continuity only, over their fluid neighbours
       do k = 1, m
         j = jl(k)
-        dr = drl(:, k)
+        dr = drl(k, :)
         r = sqrt(r2l(k))
         q = r * ker%inv_h
         include 'sph_kernel_eval.inc'

@@ -17,7 +17,7 @@ logical :: seam_i, keep
 logical, parameter :: walk_seam_rule = .false.
 ! the pair walk's compacted entries (sph_pair_walk.inc)
 integer :: jl(g%max_nb)
-real(wp) :: drl(ndim, g%max_nb), r2l(g%max_nb)
+real(wp) :: drl(g%max_nb, ndim), r2l(g%max_nb)
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)

@@ -2,10 +2,14 @@
 keeps results bitwise: run it on the code before and after and compare the two tables.
 
 usage: python tools/state_digest.py [--steps N] [--threads T] [--scenes NAME ...] [--csv FILE]
+                                    [--save STATES.npz] [--against STATES.npz]
 
 Each scene is a case with overrides; the digest is the SHA-256 of the state arrays (positions,
 velocities, densities, in particle order) after N steps, beside the mean speed and density so
-that a difference can be judged by size.
+that a difference can be judged by size. Where a change must alter the order of a sum (a
+round-off change), `--save` keeps the states of the code before it and `--against` shows, for
+the code after it, the largest differences: positions in particle spacings, velocities against
+the largest speed, densities against the mean density.
 """
 from __future__ import annotations
 
@@ -36,7 +40,7 @@ SCENES = {
 }
 
 
-def digest(name: str, steps: int, threads: int) -> dict:
+def digest(name: str, steps: int, threads: int, states: dict | None = None, against: dict | None = None) -> dict:
     case, quick, dim, overrides = SCENES[name]
     cfg = load_case(case, quick=quick, dim=dim, overrides=overrides or None)
     sim = sr.Simulation(cfg, threads=threads)
@@ -46,9 +50,18 @@ def digest(name: str, steps: int, threads: int) -> dict:
     for key in ("pos", "vel", "rho"):
         h.update(np.ascontiguousarray(st[key]).tobytes())
     fluid = st["kind"] == 0
-    return {"scene": name, "steps": sim.step, "time": sim.time, "sha256": h.hexdigest()[:16],
-            "mean_speed": float(np.sqrt((st["vel"][fluid] ** 2).sum(axis=1)).mean()),
-            "mean_rho": float(st["rho"][fluid].mean())}
+    row = {"scene": name, "steps": sim.step, "time": sim.time, "sha256": h.hexdigest()[:16],
+           "mean_speed": float(np.sqrt((st["vel"][fluid] ** 2).sum(axis=1)).mean()),
+           "mean_rho": float(st["rho"][fluid].mean())}
+    if states is not None:
+        for key in ("pos", "vel", "rho"):
+            states[f"{name}/{key}"] = np.asarray(st[key])
+    if against is not None and f"{name}/pos" in against:
+        speed = float(np.abs(against[f"{name}/vel"]).max()) or 1.0
+        row["max_dpos_per_dx"] = float(np.abs(st["pos"] - against[f"{name}/pos"]).max() / cfg.geometry.dx)
+        row["max_dvel_rel"] = float(np.abs(st["vel"] - against[f"{name}/vel"]).max() / speed)
+        row["max_drho_rel"] = float(np.abs(st["rho"] - against[f"{name}/rho"]).max() / row["mean_rho"])
+    return row
 
 
 def main() -> None:
@@ -57,12 +70,19 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--scenes", nargs="+", default=list(SCENES), choices=list(SCENES))
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--save", default=None, metavar="STATES.npz", help="keep the final states for --against")
+    ap.add_argument("--against", default=None, metavar="STATES.npz",
+                    help="show the largest differences from the states that --save kept")
     args = ap.parse_args()
-    df = pd.DataFrame([digest(s, args.steps, args.threads) for s in args.scenes])
+    states = {} if args.save else None
+    against = dict(np.load(args.against)) if args.against else None
+    df = pd.DataFrame([digest(s, args.steps, args.threads, states, against) for s in args.scenes])
     pd.set_option("display.width", 200)
-    print(df.to_string(index=False, float_format=lambda v: f"{v:.12g}"))
+    print(df.to_string(index=False, float_format=lambda v: f"{v:.12g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.2e}"))
     if args.csv:
         df.to_csv(args.csv, index=False)
+    if args.save:
+        np.savez_compressed(args.save, **states)
 
 
 if __name__ == "__main__":

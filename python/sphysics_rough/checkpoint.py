@@ -63,6 +63,13 @@ def _attrs_digest(attrs) -> str:
     return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _attrs_digest_repr(attrs) -> str:
+    """The first format-3 files (2026-12-16, before the canonical form) hashed the values' repr:
+    still accepted, so that their runs resume."""
+    text = "\n".join(f"{k}={attrs[k]!r}" for k in _HASHED_ATTRS if k in attrs)
+    return hashlib.sha256(text.encode()).hexdigest()
+
+
 def _dataset(group, name: str, data) -> None:
     ds = group.create_dataset(name, data=data)
     ds.attrs["sha256"] = _digest(ds[()])
@@ -161,7 +168,8 @@ def read_checkpoint(path: str | Path) -> dict:
         attrs = {k: fh.attrs[k] for k in fh.attrs}
         if "attrs_sha256" in attrs:
             want = attrs["attrs_sha256"]
-            if _attrs_digest(attrs) != (want.decode() if isinstance(want, bytes) else str(want)):
+            want = want.decode() if isinstance(want, bytes) else str(want)
+            if want not in (_attrs_digest(attrs), _attrs_digest_repr(attrs)):
                 raise ValueError(f"checkpoint {path}: its attributes (time, step, case, ...) fail their SHA-256 "
                                  f"check: the file is corrupted")
         missing = [name for name in PARTICLE_ARRAYS if name not in fh.get("particles", {})]
