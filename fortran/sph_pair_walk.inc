@@ -22,20 +22,33 @@ if (image == 2) then
   k_hi = g%nnb(i) + g%nnb_m(i)
 end if
 m = 0
-do k = k_lo, k_hi
-  j = g%nbr(k, i)
-  dr = xi - pos(:, j)
-  keep = .true.
-  if (seam_i) then
-    ! anint(dr / period) without the libm call: |dr| < period, so the image is -1, 0 or 1
-    ! (rounded half away from zero, as anint)
-    img = merge(1.0_wp, 0.0_wp, dr * inv_period >= 0.5_wp) - merge(1.0_wp, 0.0_wp, dr * inv_period <= -0.5_wp)
+! the entry is stored whatever the test says and m counts it only inside the support: no branch
+! on the distance (a quarter of the candidates lie outside, at random, which a predictor misses)
+if (seam_i) then
+  do k = k_lo, k_hi
+    j = g%nbr(k, i)
+    dr = xi - pos(:, j)
+    ! anint(dr / period) without the libm call: |dr| < period, so the image is -1, 0 or 1, and
+    ! truncating 2 dr / period gives exactly anint's rounding half away from zero (one vector
+    ! instruction; inv_period = 0 on the other axes gives 0 there)
+    img = aint(2.0_wp * (dr * inv_period))
     dr = dr - period * img
+    keep = .true.
     if (walk_seam_rule .and. img(1) /= 0.0_wp) keep = grid_seam_pair_kept(g, xi(1), pos(1, j))
-  end if
-  r2 = sum(dr * dr)
-  jl(m + 1) = j
-  drl(m + 1, :) = dr
-  r2l(m + 1) = r2
-  if (r2 < ker%support2 .and. keep) m = m + 1
-end do
+    r2 = sum(dr * dr)
+    jl(m + 1) = j
+    drl(m + 1, :) = dr
+    r2l(m + 1) = r2
+    if (r2 < ker%support2 .and. keep) m = m + 1
+  end do
+else
+  do k = k_lo, k_hi
+    j = g%nbr(k, i)
+    dr = xi - pos(:, j)
+    r2 = sum(dr * dr)
+    jl(m + 1) = j
+    drl(m + 1, :) = dr
+    r2l(m + 1) = r2
+    m = m + merge(1, 0, r2 < ker%support2)
+  end do
+end if
