@@ -10,7 +10,7 @@
 module sph_forces
   use sph_kinds, only: wp, max_dim
   use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
-  use sph_particles, only: particles_t, kind_fluid
+  use sph_particles, only: particles_t, kind_fluid, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau
   use sph_kernels, only: kernel_t
   use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
   use sph_shifting, only: shift_params_t
@@ -144,11 +144,23 @@ contains
     type(kernel_t), intent(in) :: ker
     type(pair_params_t), intent(in) :: prm
     integer, intent(out) :: ierr
-    integer :: i
-    ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair
-    !$omp parallel do default(none) shared(p) private(i)
+    integer :: i, d2
+    d2 = 2 * p%dim
+    ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair, and the
+    ! record of what a neighbour's pair terms read (sph_particles: pair_fields)
+    !$omp parallel do default(none) shared(p, d2) private(i)
     do i = 1, p%n
       p%rwork(2 * p%n + i) = p%mass(i) / p%rho(i)
+      p%pair_fields(1:p%dim, i) = p%vel(:, i)
+      p%pair_fields(p%dim + 1:d2, i) = p%vel_visc(:, i)
+      p%pair_fields(d2 + pf_mass, i) = p%mass(i)
+      p%pair_fields(d2 + pf_rho, i) = p%rho(i)
+      p%pair_fields(d2 + pf_pr, i) = p%p_over_rho2(i)
+      p%pair_fields(d2 + pf_vol, i) = p%rwork(2 * p%n + i)
+      p%pair_fields(d2 + pf_fluid, i) = merge(1.0_wp, 0.0_wp, p%kind(i) == kind_fluid)
+      p%pair_fields(d2 + pf_sound, i) = p%sound(i)
+      p%pair_fields(d2 + pf_nu_t, i) = p%nu_t(i)
+      p%pair_fields(d2 + pf_tau, i) = p%sps_tau(1, i)
     end do
     !$omp end parallel do
     call rates_dispatch(p, g, ker, prm, ierr)

@@ -9,9 +9,15 @@ module sph_particles
   private
   public :: particles_t, particles_alloc, particles_permute
   public :: kind_fluid, kind_boundary
+  public :: pair_fields_of, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau
 
   !> Particle kinds.
   integer, parameter :: kind_fluid = 0, kind_boundary = 1
+  !> A particle's pair-field record (particles_t%pair_fields): velocity (dim entries), the velocity
+  !> the viscous terms see (dim), then, at 2*dim + these offsets: mass, density, P/rho^2, volume
+  !> m/rho, 1 for fluid and 0 for a wall, sound speed, eddy viscosity, isotropic SPS stress / rho^2.
+  integer, parameter :: pf_mass = 1, pf_rho = 2, pf_pr = 3, pf_vol = 4, pf_fluid = 5, pf_sound = 6, pf_nu_t = 7, &
+                        pf_tau = 8
 
   !> The particle state, its rates and the start-of-step copy used by the integrators.
   type particles_t
@@ -39,10 +45,20 @@ module sph_particles
     real(wp), allocatable :: rho_start(:)
     real(wp), allocatable :: shift(:,:)      !< (2*dim+1, n) particle shifting: shift, velocity and density corrections
     real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*dim*n
+    !> (pair_fields_of(dim), n) what the pair loop reads of a neighbour, one record per particle, packed
+    !> at each force evaluation (sph_forces): one or two cache lines per neighbour instead of one
+    !> per field; never permuted or saved
+    real(wp), allocatable :: pair_fields(:,:)
     integer, allocatable :: iwork(:)         !< scratch for permutations, n
   end type particles_t
 
 contains
+
+  !> Length of the pair-field record in dim dimensions.
+  pure integer function pair_fields_of(dim)
+    integer, intent(in) :: dim
+    pair_fields_of = 2 * dim + pf_tau
+  end function pair_fields_of
 
   !> Allocates every array for n particles in dim dimensions and zeroes them.
   subroutine particles_alloc(p, dim, n, stat)
@@ -56,19 +72,20 @@ contains
     if (allocated(p%pos)) deallocate(p%pos, p%vel, p%rho, p%mass, p%press, p%sound, p%p_over_rho2, &
         p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%vel_grad, p%sps_tau, p%nu_t, p%visc_rate, &
         p%pos_start, p%vel_start, p%rho_start, &
-        p%rwork, p%iwork, p%shift)
+        p%rwork, p%iwork, p%shift, p%pair_fields)
     ! stat=: running out of memory is an error the caller reports, not an abort of the process
     allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
              p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%nu_t(n), stat=st(1))
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
              p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n), stat=st(2))
-    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n), stat=st(3))
+    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n), p%pair_fields(pair_fields_of(dim), n), &
+             stat=st(3))
     stat = maxval(abs(st))
     if (stat /= 0) then
       ! a failed multi-object allocate may leave some of its objects allocated: free each one
       call free2(p%pos); call free2(p%vel); call free2(p%acc); call free2(p%xsph); call free2(p%vel_visc)
       call free2(p%pos_start); call free2(p%vel_start); call free2(p%vel_grad); call free2(p%sps_tau)
-      call free2(p%shift)
+      call free2(p%shift); call free2(p%pair_fields)
       call free1(p%nu_t); call free1(p%rho); call free1(p%mass); call free1(p%press); call free1(p%sound)
       call free1(p%p_over_rho2); call free1(p%drho); call free1(p%visc_rate); call free1(p%rho_start)
       call free1(p%rwork)
@@ -86,6 +103,7 @@ contains
     p%id = [(i - 1, i = 1, n)]
     p%iwork = 0
     p%shift = 0
+    p%pair_fields = 0
   contains
 
     subroutine free1(a)

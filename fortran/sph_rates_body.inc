@@ -10,6 +10,8 @@ real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), vel_visc(ndim, n), rho(n), m
 ! particle volumes m / rho
 real(wp), intent(in) :: vol(n)
 integer, intent(in) :: kind(n)
+! the neighbours' pair-field records (sph_particles: pair_fields, packed by forces_compute)
+real(wp), intent(in) :: pf(2 * ndim + pf_tau, n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
@@ -72,7 +74,7 @@ walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
 do_shift = prm%shift%active
 !$omp parallel do default(none) schedule(static, 32) &
-!$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, g, ker, prm, acc, drho, xsph, visc_rate, &
+!$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
 !$omp          do_avg, do_shift, walk_seam_rule) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
@@ -128,22 +130,22 @@ do i = 1, n
       if (pair_kind >= pair_sps_stress) tau_i = sps_tau(:, i) * sgn2
     end if
     if (kind(i) == kind_fluid) then
-      ! pass 1: the neighbours' fields into their slots
+      ! pass 1: the neighbours' fields into their slots, from their packed records
       do k = 1, m
         j = jl(k)
         do a = 1, ndim
-          n_vel(k, a) = vel(a, j)
-          n_vvisc(k, a) = vel_visc(a, j)
+          n_vel(k, a) = pf(a, j)
+          n_vvisc(k, a) = pf(ndim + a, j)
         end do
-        n_mass(k) = mass(j)
-        n_rho(k) = rho(j)
-        n_pr(k) = p_over_rho2(j)
-        n_vol(k) = vol(j)
-        n_fluid(k) = merge(1.0_wp, 0.0_wp, kind(j) == kind_fluid)
-        if (pair_kind == pair_artificial) n_sound(k) = sound(j)
+        n_mass(k) = pf(2 * ndim + pf_mass, j)
+        n_rho(k) = pf(2 * ndim + pf_rho, j)
+        n_pr(k) = pf(2 * ndim + pf_pr, j)
+        n_vol(k) = pf(2 * ndim + pf_vol, j)
+        n_fluid(k) = pf(2 * ndim + pf_fluid, j)
+        if (pair_kind == pair_artificial) n_sound(k) = pf(2 * ndim + pf_sound, j)
         if (pair_kind == pair_sps_eddy) then
-          n_nu_t(k) = nu_t(j)
-          n_tau(k) = sps_tau(1, j)
+          n_nu_t(k) = pf(2 * ndim + pf_nu_t, j)
+          n_tau(k) = pf(2 * ndim + pf_tau, j)
         end if
       end do
       ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
