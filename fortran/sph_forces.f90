@@ -18,14 +18,15 @@ module sph_forces
   private
   ! kgc_det and kgc_solve are public because the generated pair loops (a submodule) call them:
   ! gfortran drops private procedures that the module itself does not call
-  public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of, lane_total, pair_lanes
+  public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of, pair_lanes
   public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy
 
   !> The pair terms of the momentum equation, an axis of the specialisations
   !> (fortran/specialisations.toml): artificial viscosity, laminar viscosity, laminar + SPS stress,
   !> laminar + SPS in eddy-viscosity form (eddy viscosity in the pair term, isotropic stress).
   integer, parameter :: pair_artificial = 1, pair_laminar = 2, pair_sps_stress = 3, pair_sps_eddy = 4
-  !> partial sums per quantity in the pair loops (lane_total)
+  !> partial sums per quantity in the pair loops (sph_rates_body.inc: the lanes are independent, so
+  !> they vectorise, and the order is fixed in the source, whatever the vector width)
   integer, parameter :: pair_lanes = 4
 
   !> Scalars of the pair terms.
@@ -80,14 +81,6 @@ contains
 
   !> Monaghan (2000) tensile coefficient from P/rho^2 as upstream: 0.01 P/rho^2 for P > 0,
   !> 0.2 |P|/rho^2 otherwise.
-  !> The pair loops sum over the neighbours in pair_lanes interleaved partial sums (the lanes
-  !> are independent, so they vectorise, and the order is fixed in the source: the result does
-  !> not depend on the vector width); lane_total adds the lanes in a fixed order.
-  pure real(wp) function lane_total(x)
-    real(wp), intent(in) :: x(pair_lanes)
-    lane_total = (x(1) + x(2)) + (x(3) + x(4))
-  end function lane_total
-
   pure elemental real(wp) function tensile_r(p_over_rho2)
     real(wp), intent(in) :: p_over_rho2
     tensile_r = merge(0.01_wp * p_over_rho2, -0.2_wp * p_over_rho2, p_over_rho2 > 0.0_wp)

@@ -55,8 +55,9 @@ real(wp) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndi
             n_rho(g%max_nb + lanes - 1), n_pr(g%max_nb + lanes - 1), n_vol(g%max_nb + lanes - 1), &
             n_fluid(g%max_nb + lanes - 1), n_sound(g%max_nb + lanes - 1), n_nu_t(g%max_nb + lanes - 1), &
             n_tau(g%max_nb + lanes - 1)
-! The sums over the pairs: `lanes` interleaved partial sums per quantity (slot k feeds lane
-! mod(k - 1, lanes) + 1), added as (1 + 2) + (3 + 4) at the end. The lanes are independent, so the
+! The sums over the pairs: `lanes` (4) interleaved partial sums per quantity (slot k feeds lane
+! mod(k - 1, lanes) + 1), added as (1 + 2) + (3 + 4) at the end (written out: a call into the
+! parent module would not be inlined). The lanes are independent, so the
 ! compiler vectorises them, and the order of the additions is fixed in the source: the result is
 ! the same whatever the vector width (native or portable build) and the number of threads.
 integer :: k0, l, mp
@@ -273,10 +274,10 @@ do i = 1, n
           end do
         end do
       end do
-      drho_i = drho_i + lane_total(l_drho)
+      drho_i = drho_i + ((l_drho(1) + l_drho(2)) + (l_drho(3) + l_drho(4)))
       do a = 1, ndim
-        acc_i(a) = acc_i(a) - sgn(a) * lane_total(l_acc(:, a))
-        xsph_i(a) = xsph_i(a) - sgn(a) * lane_total(l_xsph(:, a))
+        acc_i(a) = acc_i(a) - sgn(a) * ((l_acc(1, a) + l_acc(2, a)) + (l_acc(3, a) + l_acc(4, a)))
+        xsph_i(a) = xsph_i(a) - sgn(a) * ((l_xsph(1, a) + l_xsph(2, a)) + (l_xsph(3, a) + l_xsph(4, a)))
       end do
       if (pair_kind >= pair_sps_stress) then
         ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
@@ -296,7 +297,7 @@ do i = 1, n
           end do
         end do
         do a = 1, ndim * ndim
-          grad_i(a) = grad_i(a) + sgn2(a) * lane_total(l_grad(:, a))
+          grad_i(a) = grad_i(a) + sgn2(a) * ((l_grad(1, a) + l_grad(2, a)) + (l_grad(3, a) + l_grad(4, a)))
         end do
       end if
       if (diff_form) then
@@ -328,11 +329,11 @@ do i = 1, n
           end do
         end do
         do a = 1, ndim
-          pg_i(a) = pg_i(a) + sgn(a) * lane_total(l_pg(:, a))
-          ps_i(a) = ps_i(a) + sgn(a) * lane_total(l_ps(:, a))
+          pg_i(a) = pg_i(a) + sgn(a) * ((l_pg(1, a) + l_pg(2, a)) + (l_pg(3, a) + l_pg(4, a)))
+          ps_i(a) = ps_i(a) + sgn(a) * ((l_ps(1, a) + l_ps(2, a)) + (l_ps(3, a) + l_ps(4, a)))
         end do
         do a = 1, ndim * ndim
-          kgc_i(a) = kgc_i(a) + sgn2(a) * lane_total(l_kgc(:, a))
+          kgc_i(a) = kgc_i(a) + sgn2(a) * ((l_kgc(1, a) + l_kgc(2, a)) + (l_kgc(3, a) + l_kgc(4, a)))
         end do
       end if
       if (do_avg) then
@@ -348,8 +349,8 @@ do i = 1, n
             l_den(l) = l_den(l) + l_vj(l)
           end do
         end do
-        num_s = num_s + lane_total(l_num)
-        den_s = den_s + lane_total(l_den)
+        num_s = num_s + ((l_num(1) + l_num(2)) + (l_num(3) + l_num(4)))
+        den_s = den_s + ((l_den(1) + l_den(2)) + (l_den(3) + l_den(4)))
       end if
       if (do_shift) then
         ! particle shifting (sph_shifting): the concentration gradient with the anti-clumping factor
@@ -387,15 +388,16 @@ do i = 1, n
             end do
           end do
         end do
-        div_r = div_r + lane_total(l_div)
+        div_r = div_r + ((l_div(1) + l_div(2)) + (l_div(3) + l_div(4)))
         do a = 1, ndim
-          grad_c(a) = grad_c(a) + lane_total(l_gc(:, a))
-          grad_n(a) = grad_n(a) + lane_total(l_gn(:, a))
-          grad_rho(a) = grad_rho(a) + lane_total(l_grho(:, a))
+          grad_c(a) = grad_c(a) + ((l_gc(1, a) + l_gc(2, a)) + (l_gc(3, a) + l_gc(4, a)))
+          grad_n(a) = grad_n(a) + ((l_gn(1, a) + l_gn(2, a)) + (l_gn(3, a) + l_gn(4, a)))
+          grad_rho(a) = grad_rho(a) + ((l_grho(1, a) + l_grho(2, a)) + (l_grho(3, a) + l_grho(4, a)))
         end do
         do b = 1, ndim
           do a = 1, ndim
-            grad_u(a, b) = grad_u(a, b) + lane_total(l_gu(:, a + ndim * (b - 1)))
+            k = a + ndim * (b - 1)
+            grad_u(a, b) = grad_u(a, b) + ((l_gu(1, k) + l_gu(2, k)) + (l_gu(3, k) + l_gu(4, k)))
           end do
         end do
       end if
