@@ -12,7 +12,7 @@ integer, intent(out) :: most
 integer :: i, j, cell, o2, o3, seg, nseg, seg_lo(2), seg_hi(2), ic(max_dim), jc(max_dim), nb(max_dim), cnt, slots
 integer :: cnt_normal, sa
 real(wp) :: seg_shift(2), xi(ndim), dr(ndim), shift(max_dim), r2, cut2, sc, reach
-logical :: fluid_i, mirror
+logical :: fluid_i, mirror, take
 
 nb = 0
 nb(1:ndim) = 1
@@ -24,7 +24,7 @@ sc = g%sym_coord
 reach = sqrt(cut2)
 !$omp parallel do default(none) schedule(static, 32) shared(n, pos, kind, g, nb, cut2, slots, sa, sc, reach) &
 !$omp   private(i, j, cell, o2, o3, seg, nseg, seg_lo, seg_hi, seg_shift, ic, jc, xi, dr, shift, r2, cnt, fluid_i) &
-!$omp   private(cnt_normal, mirror) &
+!$omp   private(cnt_normal, mirror, take) &
 !$omp   reduction(max: most)
 do i = 1, n
   xi = pos(:, i)
@@ -41,9 +41,10 @@ do i = 1, n
     end if
   end if
   include 'sph_neighbour_loop_begin.inc'
-        if (.not. fluid_i .and. kind(j) /= kind_fluid) cycle
-        cnt = cnt + 1
-        if (cnt <= slots) g%nbr(cnt, i) = j
+        ! stored whatever take says; counted only when taken (past the slots: the spare last row)
+        take = take .and. (fluid_i .or. kind(j) == kind_fluid)
+        g%nbr(min(cnt + 1, slots + 1), i) = j
+        cnt = cnt + merge(1, 0, take)
   include 'sph_neighbour_loop_end.inc'
   cnt_normal = cnt
   if (sa > 0) then
@@ -52,9 +53,9 @@ do i = 1, n
       mirror = .true.
       xi(sa) = 2.0_wp * sc - xi(sa)
       include 'sph_neighbour_loop_begin.inc'
-            if (.not. fluid_i .and. kind(j) /= kind_fluid) cycle
-            cnt = cnt + 1
-            if (cnt <= slots) g%nbr(cnt, i) = j
+            take = take .and. (fluid_i .or. kind(j) == kind_fluid)
+            g%nbr(min(cnt + 1, slots + 1), i) = j
+            cnt = cnt + merge(1, 0, take)
       include 'sph_neighbour_loop_end.inc'
       g%nnb_m(i) = cnt - cnt_normal
     end if

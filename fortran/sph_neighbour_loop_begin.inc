@@ -1,11 +1,11 @@
 ! Opens the sweep over the candidate neighbours j of particle i (position xi) in the
 ! 3^ndim cells around it. The three cells of a row along x are contiguous in the sorted
 ! order, so each row is one j range (two where a periodic x seam splits it, the far part
-! with its minimum-image shift). Inside: dr = r_i - r_j, r2 = |dr|^2 < cut2, j /= i.
+! with its minimum-image shift). Inside: dr = r_i - r_j, r2 = |dr|^2, take = (r2 < cut2 and j /= i).
 ! Close with sph_neighbour_loop_end.inc.
 ! Needs: g (grid_t), pos(ndim, n), cut2 (real(wp)), xi(ndim), ic/jc(max_dim), nb(max_dim),
 ! shift(max_dim), o2, o3, seg, nseg, seg_lo(2), seg_hi(2), seg_shift(2), cell, j, dr(ndim), r2,
-! mirror (logical: sweeping for the mirror image of i).
+! mirror (logical: sweeping for the mirror image of i), take (logical).
 call grid_cell_coords(g, xi, ic)
 nseg = 1
 seg_lo(1) = ic(1) - 1
@@ -55,5 +55,7 @@ do o3 = -nb(3), nb(3)
       do j = g%cell_start(cell + seg_lo(seg)), g%cell_start(cell + seg_hi(seg) + 1) - 1
         dr = xi - pos(:, j) + shift(1:ndim)
         r2 = sum(dr * dr)
-        ! a particle is its own neighbour only as a mirror image
-        if (r2 >= cut2 .or. (j == i .and. .not. mirror)) cycle
+        ! a particle is its own neighbour only as a mirror image; take: j belongs to the list
+        ! (the body decides without a branch: a quarter of the candidates, at random, would
+        ! defeat a branch predictor)
+        take = r2 < cut2 .and. (j /= i .or. mirror)

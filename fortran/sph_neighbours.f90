@@ -63,7 +63,8 @@ module sph_neighbours
     integer :: sym_axis = 0                 !< axis of the symmetry plane (0: none)
     real(wp) :: sym_coord = 0.0_wp          !< its position (domain_max on that axis)
     integer, allocatable :: nnb_m(:)        !< (n) mirror entries, stored after the nnb(i) normal ones
-    integer, allocatable :: nbr(:,:)        !< (max_nb, n) neighbours of each particle (sorted indices)
+    integer, allocatable :: nbr(:,:)        !< (max_nb + 1, n) neighbours of each particle (sorted indices); the
+                                            !< last row takes the list build's rejected candidates
     real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
     !> upstream's x-periodic seam (quirk 23): a pair across the seam counts only between
     !> upstream's first and last cell columns, x0 + [0, 2h) and [x0 + (ncol-1) 2h, ...)
@@ -137,7 +138,7 @@ contains
              stat=ierr)
     if (ierr == 0) then
       g%max_nb = max_nb_initial(opt%dim)
-      allocate(g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb, n), g%pos_build(opt%dim, n), stat=ierr)
+      allocate(g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb + 1, n), g%pos_build(opt%dim, n), stat=ierr)
     end if
     if (ierr /= 0) then
       ierr = 1
@@ -250,7 +251,7 @@ contains
       ! some particle had more neighbours than slots: grow with a margin and sweep again
       deallocate(g%nbr)
       g%max_nb = most + most / 4 + 8
-      allocate(g%nbr(g%max_nb, p%n))
+      allocate(g%nbr(g%max_nb + 1, p%n))
     end do
     g%pos_build(:, 1:p%n) = p%pos(:, 1:p%n)
   end subroutine build_list
