@@ -295,3 +295,44 @@ def test_resume_of_a_run_from_before_the_side_wall_limit_keeps_its_physics():
     old_toml = cfg.to_toml().replace("sps_side_walls = true\n", "")
     assert checkpoint.config_of({"case_toml": old_toml}).physics.sps_side_walls is False
     assert checkpoint.config_of({"case_toml": cfg.to_toml()}).physics.sps_side_walls is True
+
+
+def _cross_section(w_of_y, seed=0, batches=8, noise=1e-3, offset=0.0):
+    """A synthetic cross-section table (uniform_flow.cross_section_flow's columns): bins of 20 mm
+    across a span of 0.22 m and over 0.09 m of depth, w = offset + w_of_y(y) at mid-depth
+    (fading to zero at the bed and the surface) plus noise in every batch."""
+    rng = np.random.default_rng(seed)
+    y = np.arange(0.01, 0.22, 0.02)
+    z = np.arange(0.005, 0.09, 0.01)
+    rows = []
+    for b in range(batches):
+        for yy in y:
+            for zz in z:
+                shape = np.sin(np.pi * zz / 0.09)
+                rows.append({"batch": b, "y": yy, "height": zz, "u": 0.4, "v": 0.0,
+                             "w": offset + shape * w_of_y(yy) + noise * rng.standard_normal(), "samples": 50})
+    return pd.DataFrame(rows)
+
+
+def test_secondary_flow_from_noise_reports_no_cells():
+    for seed in range(5):
+        res = analysis.secondary_flow(_cross_section(lambda y: 0.0, seed=seed), 0.09, 0.459, span=0.22)
+        assert not res["resolved"] and math.isnan(res["cells_full_width"]) and res["sign_changes"] == 0
+
+
+def test_secondary_flow_counts_cells_from_the_vertical_velocity():
+    # up-flow at the wall, down-flow in the middle, up-flow at the symmetry plane: 2 sign changes
+    # over the half width, 4 cells across the full width
+    res = analysis.secondary_flow(_cross_section(lambda y: 0.01 * np.cos(2 * np.pi * y / 0.22)), 0.09, 0.459,
+                                  span=0.22)
+    assert res["resolved"] and res["sign_changes"] == 2
+    assert res["cells_full_width"] == pytest.approx(2 * 0.459 / 0.22)
+    # a uniform settling of the column is not a current: the same count with an offset of 5 mm/s
+    moved = analysis.secondary_flow(_cross_section(lambda y: 0.01 * np.cos(2 * np.pi * y / 0.22), offset=-0.005),
+                                    0.09, 0.459, span=0.22)
+    assert moved["sign_changes"] == 2
+    # three changes: cos(3 pi y / L)
+    three = analysis.secondary_flow(_cross_section(lambda y: 0.01 * np.cos(3 * np.pi * y / 0.22)), 0.09, 0.459,
+                                    span=0.22)
+    assert three["sign_changes"] == 3
+    assert three["secondary_max_rel"] == pytest.approx(0.025, rel=0.3)   # ~0.01 m/s against u = 0.4 m/s

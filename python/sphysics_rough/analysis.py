@@ -20,12 +20,15 @@ fluctuations are the resolved ones (the SPS part of the stress is not in them).
   W(r) = exp(-r^2 / (2 sigma^2)) cos(2 pi r / L0) (Horoshenkov et al. 2013).
 - secondary_cells: number of secondary-flow cells across the width from the lateral undulation of
   the bed shear stress.
+- secondary_flow: the secondary currents of the cross-section (lateral and vertical mean
+  velocity), their cells counted from the sign changes of the mid-depth vertical velocity across
+  the width, where it stands out of its sampling uncertainty.
 """
 from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import optimize, signal
+from scipy import optimize, signal, stats
 
 from .io import AXIS_NAMES, VELOCITY_NAMES
 from .probes import ProbeData
@@ -350,3 +353,67 @@ def secondary_cells(y_lateral, tau, width: float) -> dict:
     return {"cells": float(cells), "crossings": crossings, "span": span,
             "wavelength": 2.0 * span / crossings if crossings else float("inf"),
             "amplitude_rel": float(0.5 * (t.max() - t.min()) / abs(t.mean())) if t.mean() != 0 else float("nan")}
+
+
+def secondary_flow(cs: pd.DataFrame, depth: float, width: float, span: float | None = None,
+                   band: tuple[float, float] = (0.3, 0.7), confidence: float = 0.99, min_run: int = 2) -> dict:
+    """Secondary currents from a cross-section table (uniform_flow.cross_section_flow: batch means
+    of u, v, w in bins across the width y and over the height).
+
+    A secondary cell is a streamwise vortex: across one cell the vertical velocity w at mid-depth
+    (heights ``band`` x depth) goes from up-flow to down-flow once, so n cells side by side give n
+    sign changes of w(y). Only bins whose batch-mean w differs from zero at ``confidence`` (Student
+    t over the batches) count, and only in runs of at least ``min_run`` adjacent bins (the bin is
+    the smoothing scale): a noise-only field reports no cells ("resolved": False). The count over
+    the measured ``span`` (the simulated width: wall to symmetry plane in a half-width run;
+    default the extent of the bins) is scaled to the full ``width`` like secondary_cells:
+    cells_full_width = changes x width / span. Secondary currents carry no net vertical flux
+    through a level, so w is taken about its mean across the width at each height and batch (a
+    uniform settling of the fluid column is not a current).
+
+    Returns resolved, sign_changes, cells_full_width, span, the mid-depth table (y, w, w_se,
+    significant), the mean-field table (y, height, u, v, w) and secondary_max_rel, the largest
+    |(v, w)| of the mean field against the largest mean u."""
+    need = {"batch", "y", "height", "u", "v", "w"}
+    if not need <= set(cs.columns):
+        raise ValueError(f"secondary_flow needs the columns {sorted(need)}, got {sorted(cs.columns)}")
+    nb = int(cs.batch.nunique())
+    if nb < 3:
+        raise ValueError(f"secondary_flow needs at least 3 batches for the uncertainty, got {nb}")
+    mean = cs.groupby(["y", "height"])[["u", "v", "w"]].mean().reset_index()
+    mid = cs[(cs.height >= band[0] * depth) & (cs.height <= band[1] * depth)].copy()
+    n = mid.samples if "samples" in mid else pd.Series(1.0, index=mid.index)
+    level = (mid.w * n).groupby([mid.batch, mid.height]).transform("sum") / n.groupby([mid.batch, mid.height]).transform("sum")
+    mid["w"] = mid.w - level
+    per_batch = mid.groupby(["y", "batch"]).w.mean().unstack("batch").dropna()
+    if len(per_batch) < 3:
+        raise ValueError(f"secondary_flow: {len(per_batch)} lateral bins in the mid-depth band, need at least 3")
+    y = per_batch.index.to_numpy(dtype=float)
+    w = per_batch.mean(axis=1).to_numpy()
+    se = per_batch.std(axis=1, ddof=1).to_numpy() / np.sqrt(per_batch.shape[1])
+    crit = float(stats.t.ppf(0.5 + 0.5 * confidence, per_batch.shape[1] - 1))
+    sig = np.abs(w) > crit * se
+    # runs of adjacent significant bins of one sign; short runs do not count
+    signs = []
+    k = 0
+    while k < len(y):
+        if not sig[k]:
+            k += 1
+            continue
+        s0, j = np.sign(w[k]), k
+        while j < len(y) and sig[j] and np.sign(w[j]) == s0:
+            j += 1
+        if j - k >= min_run:
+            signs.append(s0)
+        k = j
+    changes = int(np.count_nonzero(np.diff(signs))) if len(signs) > 1 else 0
+    if span is None:
+        span = float(y[-1] - y[0] + (y[1] - y[0]))      # the bins cover the measured span
+    umax = float(mean.u.max())
+    sec = float(np.sqrt(mean.v ** 2 + mean.w ** 2).max())
+    return {"resolved": bool(signs), "sign_changes": changes,
+            "cells_full_width": changes * width / span if signs else float("nan"),
+            "span": span, "confidence": confidence, "batches": nb,
+            "secondary_max_rel": sec / umax if umax > 0 else float("nan"),
+            "mid_depth": pd.DataFrame({"y": y, "w": w, "w_se": se, "significant": sig}),
+            "mean": mean}

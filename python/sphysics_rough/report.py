@@ -17,12 +17,14 @@ import argparse
 import json
 import math
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
 from . import analysis, cli, io, reference, uniform_flow
+from .geometry import _half_width
 from .config import CaseConfig
 from .plotting import _save, subplots
 from .probes import ProbeData, probes_path, read_probes
@@ -109,6 +111,8 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     if cfg.dim == 3 and len(bed) >= 3:
         tables["bed_shear_noise"] = analysis.bed_shear_noise(late, datum, height=0.012, rho=rho)
         out.update(_secondary_cells(bed, tables["bed_shear_noise"], cfg))
+    if cfg.dim == 3:
+        out.update(_secondary_flow(run_dir, cfg, t_from, tables))
 
     # surface
     out.update(eta_mean=float("nan"), eta_rms=float("nan"), sigma=float("nan"), L0=float("nan"))
@@ -173,6 +177,28 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
     return {"secondary_cells": cells["cells"] if resolved else float("nan"),
             "secondary_cells_counted": cells["cells"], "secondary_cells_resolved": resolved,
             "bed_shear_undulation": spread / mean, "bed_shear_noise": se / mean}
+
+
+def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict) -> dict:
+    """The secondary currents of the cross-section from the snapshots (analysis.secondary_flow):
+    their cell count from the mid-depth vertical velocity, and their strength."""
+    if cfg.geometry.type != "rough_channel" or not (run_dir / "snapshots").is_dir():
+        return {}
+    try:
+        cs = uniform_flow.cross_section_flow(run_dir, cfg, t_from)
+        g = cfg.geometry
+        with warnings.catch_warnings():       # the half width's rounding was reported when the run started
+            warnings.simplefilter("ignore")
+            span = _half_width(cfg) if g.symmetry_y else g.width
+        sec = analysis.secondary_flow(cs, g.fill_depth, g.width, span=span)
+    except ValueError as exc:
+        return {"secondary_flow_note": str(exc)}
+    tables["secondary"] = sec
+    half = cfg.geometry.symmetry_y
+    return {"secondary_cells_velocity": sec["cells_full_width"], "secondary_cells_velocity_resolved": sec["resolved"],
+            "secondary_sign_changes": sec["sign_changes"], "secondary_span": sec["span"],
+            "secondary_half_width": bool(half), "secondary_max_rel": sec["secondary_max_rel"],
+            "secondary_batches": sec["batches"]}
 
 
 def _flags(out: dict, cfg: CaseConfig) -> list[str]:
@@ -256,6 +282,16 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
                f"not resolved (undulation +-{100 * out['bed_shear_undulation']:.0f} % within twice the noise "
                f"+-{100 * out['bed_shear_noise']:.0f} %)")
         rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)", sim))
+    if "secondary_cells_velocity_resolved" in out:
+        span = (f"wall to the symmetry plane ({1000 * out['secondary_span']:.0f} mm), scaled to the flume's width"
+                if out["secondary_half_width"] else f"over {1000 * out['secondary_span']:.0f} mm, scaled to the flume's width")
+        sim = (f"{out['secondary_cells_velocity']:.3g} ({out['secondary_sign_changes']} sign changes of the mid-depth "
+               f"vertical velocity, {span})" if out["secondary_cells_velocity_resolved"] else
+               "no cells resolved (the mid-depth vertical velocity nowhere differs from zero at 99 % over "
+               f"{out['secondary_batches']} batches)")
+        rows.append(("secondary cells, from the cross-section's v, w", str(m["cells"] or "n/a"), sim))
+        rows.append(("largest secondary velocity |(v, w)| / largest u", "a few % (Nezu & Nakagawa 1993, open channels)",
+                     f"{100 * out['secondary_max_rel']:.2g} %"))
     lines = [f"# Instrument report: {out['case']}", "",
              f"{out['dim']}D, dx = {out['dx']:g} m, Table 3.1 condition {out['condition'] or 'none'}; "
              f"averaged over t = {out['average_from_s']:g}-{out['average_to_s']:g} s ({out['samples']} probe samples). "
@@ -280,7 +316,7 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
               f"< {100 * uniform_flow.STEADY_CHANGE:g} %, and u*_total is within {100 * uniform_flow.STEADY_USTAR:g} % of "
               "sqrt(g h S).",
               "- Probe methods: " + str(cfg_methods()), ""]
-    for k in ("log_fit_note", "total_stress_note", "correlation_note"):
+    for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note"):
         if k in out:
             lines.append(f"- Note: {out[k]}")
     for flag in out["flags"]:
@@ -410,6 +446,41 @@ def plot_bed_shear(out: dict, tables: dict, path: Path) -> list[Path]:
     return _save(fig, path)
 
 
+def plot_secondary(out: dict, tables: dict, path: Path) -> list[Path]:
+    """The cross-section: mean u (colour) with the secondary velocity (v, w) as arrows, and the
+    mid-depth vertical velocity across the width with its uncertainty."""
+    cfg: CaseConfig = tables["cfg"]
+    sec = tables["secondary"]
+    mean, mid = sec["mean"], sec["mid_depth"]
+    h = cfg.geometry.fill_depth
+    fig, (a1, a2) = subplots(2, 1, figsize=(8, 7), gridspec_kw={"height_ratios": [1.4, 1]})
+    grid = mean.pivot(index="height", columns="y", values="u")
+    pc = a1.pcolormesh(grid.columns / h, grid.index / h, grid.to_numpy(), shading="nearest", cmap="viridis")
+    fig.colorbar(pc, ax=a1, label="mean u [m/s]")
+    scale = float(np.sqrt(mean.v ** 2 + mean.w ** 2).max()) or 1.0
+    a1.quiver(mean.y / h, mean.height / h, mean.v / scale, mean.w / scale, color="w", scale=12, width=0.004)
+    a1.set_xlabel("y / h (from the side wall)")
+    a1.set_ylabel("height above the datum / h")
+    a1.set_title(f"{cfg.name}: cross-section, arrows (v, w) scaled to their largest "
+                 f"{1000 * scale:.2g} mm/s ({100 * sec['secondary_max_rel']:.2g} % of the largest u)", fontsize=9)
+    crit = float(analysis.stats.t.ppf(0.5 + 0.5 * sec["confidence"], sec["batches"] - 1))
+    a2.errorbar(mid.y / h, 1000 * mid.w, yerr=1000 * crit * mid.w_se, fmt="o-", ms=3,
+                label=f"mid-depth w, +-{100 * sec['confidence']:g} % interval ({sec['batches']} batches)")
+    sig = mid.significant.to_numpy(dtype=bool)
+    a2.plot(mid.y.to_numpy()[sig] / h, 1000 * mid.w.to_numpy()[sig], "o", color="C3", ms=5, zorder=3,
+            label="differs from zero")
+    a2.axhline(0.0, color="k", lw=0.8)
+    a2.set_xlabel("y / h (from the side wall)")
+    a2.set_ylabel("w [mm/s]")
+    counted = (f"{sec['cells_full_width']:.3g} cells across the flume's width ({sec['sign_changes']} sign changes)"
+               if sec["resolved"] else "no cells resolved")
+    a2.set_title(f"{counted}; measured {MEASURED_CELLS.get(cfg.flow.condition, 'n/a')}", fontsize=9)
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=7)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def plot_spectra(out: dict, tables: dict, path: Path) -> list[Path]:
     """Welch spectra of the streamwise velocity at three heights of the profile and of the
     surface elevation (mean over the wave probes), with the -5/3 slope for reference."""
@@ -463,6 +534,8 @@ def write_report(run: str | Path, t_from: float | None = None, out_dir: str | Pa
     files += plot_spectra(out, tables, target / "instruments_spectra")
     if tables["cfg"].dim == 3 and len(tables["bed_shear"]) >= 3:
         files += plot_bed_shear(out, tables, target / "instruments_bed_shear")
+    if "secondary" in tables:
+        files += plot_secondary(out, tables, target / "instruments_secondary")
     io.atomic_text(target / "report.md", markdown(out, tables["cfg"]))
     io.write_json(target / "report.json", out)
     return files + [target / "report.md", target / "report.json"]

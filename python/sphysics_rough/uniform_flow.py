@@ -145,6 +145,39 @@ def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_ba
     return prof[prof.samples > 0].reset_index(drop=True)
 
 
+def cross_section_flow(run_dir, cfg: CaseConfig, t_from: float, batches: int = 8,
+                       cell: float | None = None) -> pd.DataFrame:
+    """The mean flow in the channel's cross-section (3D): the fluid above the datum binned in
+    squares of ``cell`` (default 2 dx) across the width (y) and over the height, averaged along
+    the reach and over the snapshots from ``t_from`` on, split into ``batches`` consecutive groups
+    of snapshots (batch means, for the sampling uncertainty). Columns: batch, y (bin centre,
+    lateral), height (bin centre above the datum), u, v, w (means) and samples."""
+    if cfg.dim != 3:
+        raise ValueError(f"cross_section_flow needs a 3D run (dim = 3), got dim = {cfg.dim}")
+    snaps = io.list_snapshots(run_dir)
+    snaps = snaps[snaps.time >= t_from - 1e-12].reset_index(drop=True)
+    if len(snaps) < 2 * batches:
+        raise ValueError(f"cross_section_flow: {len(snaps)} snapshots from t = {t_from:g} s on in {run_dir}; "
+                         f"batches = {batches} needs at least {2 * batches}")
+    cell = 2.0 * cfg.geometry.dx if cell is None else float(cell)
+    group = np.minimum((np.arange(len(snaps)) * batches) // len(snaps), batches - 1)
+    parts = []
+    for b, row in zip(group, snaps.itertuples()):
+        f = io.read_snapshot(row.path)
+        f = f[(f.kind == 0) & (f.z > cfg.datum)]
+        parts.append(pd.DataFrame({"batch": b, "iy": np.floor(f.y / cell).astype(int),
+                                   "iz": np.floor((f.z - cfg.datum) / cell).astype(int),
+                                   "u": f.u, "v": f.v, "w": f.w}))
+    allp = pd.concat(parts, ignore_index=True)
+    grouped = allp.groupby(["batch", "iy", "iz"])
+    out = grouped[["u", "v", "w"]].mean()
+    out["samples"] = grouped.size()
+    out = out.reset_index()
+    out["y"] = (out.pop("iy") + 0.5) * cell
+    out["height"] = (out.pop("iz") + 0.5) * cell
+    return out[["batch", "y", "height", "u", "v", "w", "samples"]]
+
+
 def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
     """Bulk velocity over the averaging window, u*_total, the steadiness verdict (see verdict),
     against Table 3.1; both bulk velocities of the table, U and Q / (B h), are given."""
