@@ -71,7 +71,8 @@ contains
     a = (1.0_wp - s) * rough%af(k) + s * rough%af(k + 1)
   end function roughness_frontal_area
 
-  !> Adds the bed and side-wall drag accelerations to the fluid particles.
+  !> Adds the bed and side-wall drag accelerations to the fluid particles; their streamwise
+  !> component also into p%drag_acc (the momentum budget's drag term).
   subroutine roughness_apply(p, rough, opt)
     type(particles_t), intent(inout) :: p
     type(roughness_t), intent(in) :: rough
@@ -85,6 +86,7 @@ contains
     if (opt%drag_cd <= 0.0_wp .and. wall_k <= 0.0_wp) return
     !$omp parallel do default(none) shared(p, rough, opt, d, wall_k) private(i, k, speed, y)
     do i = 1, p%n
+      p%drag_acc(i) = 0.0_wp
       if (p%kind(i) /= kind_fluid) cycle
       k = 0.0_wp
       if (opt%drag_cd > 0.0_wp) k = 0.5_wp * opt%drag_cd * roughness_frontal_area(rough, p%pos(d, i))
@@ -97,6 +99,8 @@ contains
       if (k > 0.0_wp) then
         speed = sqrt(sum(p%vel(:, i)**2))
         p%acc(:, i) = p%acc(:, i) - k * speed * p%vel(:, i)
+        ! kept for the momentum budget (the same product as in acc)
+        p%drag_acc(i) = -k * speed * p%vel(1, i)
       end if
     end do
     !$omp end parallel do

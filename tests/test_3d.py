@@ -130,3 +130,26 @@ def test_side_walls_limit_the_mixing_length_in_3d():
     assert near.any() and far.any()
     assert np.all(nu_t[True][near] <= nu_t[False][near]) and (nu_t[True][near] < nu_t[False][near]).any()
     assert np.array_equal(nu_t[True][far], nu_t[False][far])
+
+
+def test_momentum_budget_takes_the_drag_the_core_applied():
+    """force_drag is the drag the core applied (bed and side walls), summed over the fluid:
+    with only the side-wall drag on, it is negative, and it equals sum(m a_drag) / (A rho0) with
+    a_drag = -0.5 C_D |u| u / thickness inside the wall layer."""
+    from sphysics_rough.case import load_case
+    cfg = load_case("condition8", dim=3, overrides={
+        "geometry.dx": 0.02, "geometry.length": 0.2, "probes.velocity": [], "probes.wave": [],
+        "bed.drag_cd": 0.0, "bed.wall_drag_cd": 2.0})
+    sim = sr.Simulation(cfg, threads=1)
+    sim.advance(1e30, 1)
+    sim.evaluate_rates()         # the rates of the present state, which the check below recomputes
+    row = sim.record_diagnostics()
+    pos, vel, kind, m = (sim.view(k).copy() for k in ("pos", "vel", "kind", "mass"))
+    fluid = kind == 0
+    thickness = cfg.geometry.dx            # bed.wall_drag_thickness = 0: one particle spacing
+    inside = fluid & (pos[1] < thickness)
+    speed = np.sqrt((vel ** 2).sum(axis=0))
+    expect = -(0.5 * 2.0 / thickness * speed * vel[0] * m)[inside].sum()
+    area = cfg.geometry.length * 0.5 * cfg.geometry.width
+    assert inside.any() and row["force_drag"] < 0
+    assert row["force_drag"] == pytest.approx(expect / (area * cfg.physics.rho0), rel=1e-12)

@@ -238,7 +238,8 @@ class BedConfig(_Section):
     drag_cd: float = _field(0.76, lo=0.0, hi=10.0, doc="C_D (0.76: bed-mounted sphere, Schmeeckle 2007)")
     drag_fraction: float = _field(1.0, lo=0.0, hi=1.0, doc="share of the packing's frontal area in the drag")
     wall_drag_cd: float = _field(0.0, lo=0.0, hi=10.0, doc="side-wall drag coefficient (0: smooth glass)")
-    wall_drag_thickness: float = _field(0.0, lo=0.0, hi=0.1, doc="side-wall drag layer thickness [m]")
+    wall_drag_thickness: float = _field(0.0, lo=0.0, hi=0.1,
+                                        doc="side-wall drag layer thickness [m] (0: one particle spacing, geometry.dx)")
 
 
 @dataclass

@@ -128,18 +128,16 @@ class Simulation:
             o.sps_wall_y_hi = 1e300 if g.symmetry_y else g.width    # a symmetry plane is no wall
         o.drag_cd = 0.0
         o.wall_drag_cd = 0.0
-        self._drag_table = None
         if cfg.geometry.type != "rough_channel":
             return
         if bed.type in ("drag", "spheres+drag") and bed.drag_cd > 0:
             from .roughness import drag_profile
             z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
             self._core.set_drag_profile(z, af)
-            self._drag_table = (z, af)   # the same table, for the momentum budget
             o.drag_cd = bed.drag_cd
         if cfg.dim == 3 and bed.wall_drag_cd > 0:
             o.wall_drag_cd = bed.wall_drag_cd
-            o.wall_drag_thickness = bed.wall_drag_thickness
+            o.wall_drag_thickness = bed.wall_drag_thickness or cfg.geometry.dx   # 0: one particle spacing
             o.wall_drag_y[0] = 0.0
             o.wall_drag_y[1] = -1.0 if cfg.geometry.symmetry_y else cfg.geometry.width
 
@@ -282,19 +280,14 @@ class Simulation:
 
     def _momentum_budget(self, fluid) -> dict:
         """Streamwise forces on the fluid per unit bed area and density [m2/s2], from the rates
-        of the last force evaluation: gravity, bed drag, and the rest, which (pair forces
-        between fluid particles cancelling) is the force of the boundary particles."""
+        of the last force evaluation: gravity, drag (bed and side walls, as the core applied it),
+        and the rest, which (pair forces between fluid particles cancelling) is the force of the
+        boundary particles."""
         cfg, core = self.config, self._core
         m = core.view("mass")[fluid]
-        vel = core.view("vel")[:, fluid]
         gravity = m.sum() * cfg.gravity_vector[0]
         total = float((m * core.view("acc")[0, fluid]).sum())
-        drag = 0.0
-        if self._drag_table is not None:
-            z_tab, af_tab = self._drag_table
-            af = np.interp(core.view("pos")[-1, fluid], z_tab, af_tab, left=0.0, right=0.0)
-            speed = np.sqrt((vel * vel).sum(axis=0))
-            drag = float(-(0.5 * cfg.bed.drag_cd * af * speed * vel[0] * m).sum())
+        drag = float((m * core.view("drag_acc")[fluid]).sum())
         area = cfg.geometry.length * (cfg.geometry.width * (0.5 if cfg.geometry.symmetry_y else 1.0)
                                       if cfg.dim == 3 else 1.0)
         scale = 1.0 / (area * cfg.physics.rho0)
