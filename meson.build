@@ -147,3 +147,5 @@ test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
   link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
 test('fortran_core', executable('test_core', 'ftest/test_core.f90',
   link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
+test('fortran_neighbours', executable('test_neighbours', 'ftest/test_neighbours.f90',
+  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
