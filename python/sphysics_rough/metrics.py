@@ -38,6 +38,7 @@ class RunContext:
     run_dir: Path
     diagnostics: pd.DataFrame
     average_from: float
+    average_to: float | None = None     # end of the window (None: the end of the run)
 
 
 # name -> (columns, function), in registration order (the order of the table's columns)
@@ -115,7 +116,7 @@ def log_law_profile_rmse(ctx: RunContext) -> dict:
     fl = cfg.flow
     u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
     ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
-    prof = uniform_flow.mean_velocity_profile(ctx.run_dir, cfg, t_from=ctx.average_from)
+    prof = uniform_flow.mean_velocity_profile(ctx.run_dir, cfg, t_from=ctx.average_from, t_to=ctx.average_to)
     prof = prof[(prof.y > 0) & (prof.y <= cfg.geometry.fill_depth)]
     if prof.empty:
         raise ValueError("no profile layer between the datum and the surface")

@@ -44,20 +44,21 @@ def _run_dir(run: str | Path) -> Path:
     return run.parent if run.suffix == ".h5" else run
 
 
-def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
-    """The report's numbers (a flat dict) and the tables behind the figures."""
+def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = None) -> tuple[dict, dict]:
+    """The report's numbers (a flat dict) and the tables behind the figures, averaged over
+    t_from .. t_to (default: the second half of the samples, to the last)."""
     run_dir = _run_dir(run)
     cfg = CaseConfig.from_toml(run_dir / "case.toml", resolved=True)
     data = read_probes(probes_path(run))
     if len(data.time) < 2:
         raise ValueError(f"{probes_path(run)} holds {len(data.time)} samples: too few for a report")
-    t_end = float(data.time[-1])
+    t_end = float(data.time[-1]) if t_to is None else min(float(t_to), float(data.time[-1]))
     if t_from is None:
         t_from = 0.5 * t_end
     if not (float(data.time[0]) <= t_from < t_end):
         raise ValueError(f"--from = {t_from!r} is out of range: must lie in [{data.time[0]:g}, {t_end:g}) s, "
                          f"the sampled times")
-    late = data.since(t_from)
+    late = data.between(t_from, t_end + 1e-9)
     depth, datum = cfg.geometry.fill_depth, cfg.datum
     rho, nu = cfg.physics.rho0, cfg.physics.nu0
     fl = cfg.flow
@@ -76,7 +77,7 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     out.update(u_bulk=float("nan"), u_star_fit=float("nan"), ks_fit=float("nan"), offset_fit=float("nan"),
                umax_height=float("nan"), u_star_reynolds=float("nan"), u_star_stress=float("nan"),
                u_star_total=float("nan"))
-    snap_prof = _snapshot_profile(run_dir, cfg, t_from)
+    snap_prof = _snapshot_profile(run_dir, cfg, t_from, t_to)
     if profile is not None and len(profile) >= 2:
         prof = profile[profile.coverage > 0.99]   # volumes wholly inside the fluid
         tables["profile"] = prof
@@ -112,7 +113,7 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
         tables["bed_shear_noise"] = analysis.bed_shear_noise(late, datum, height=0.012, rho=rho)
         out.update(_secondary_cells(bed, tables["bed_shear_noise"], cfg))
     if cfg.dim == 3:
-        out.update(_secondary_flow(run_dir, cfg, t_from, tables))
+        out.update(_secondary_flow(run_dir, cfg, t_from, tables, t_to))
 
     # surface
     out.update(eta_mean=float("nan"), eta_rms=float("nan"), sigma=float("nan"), L0=float("nan"))
@@ -140,6 +141,8 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     diag_path = run_dir / "diagnostics.h5"
     if diag_path.is_file() and cfg.geometry.type == "rough_channel":
         diag = io.read_diagnostics(run_dir)
+        if t_to is not None:
+            diag = diag[diag.time <= t_end + 1e-9]
         tables["diag"] = diag
         summ = uniform_flow.summary(cfg, diag, t_from)
         out.update(u_bulk_particles=summ["bulk_u_sim"], u_star_total=summ["u_star_total"],
@@ -155,12 +158,12 @@ def analyse(run: str | Path, t_from: float | None = None) -> tuple[dict, dict]:
     return out, tables
 
 
-def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float) -> pd.DataFrame | None:
+def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float, t_to: float | None = None) -> pd.DataFrame | None:
     """The particles' mean profile over the window (with nu_t where the snapshots hold it)."""
     if cfg.geometry.type != "rough_channel" or not (run_dir / "snapshots").is_dir():
         return None
     try:
-        return uniform_flow.mean_velocity_profile(run_dir, cfg, t_from)
+        return uniform_flow.mean_velocity_profile(run_dir, cfg, t_from, t_to=t_to)
     except ValueError:
         return None
 
@@ -179,13 +182,13 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
             "bed_shear_undulation": spread / mean, "bed_shear_noise": se / mean}
 
 
-def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict) -> dict:
+def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict, t_to: float | None = None) -> dict:
     """The secondary currents of the cross-section from the snapshots (analysis.secondary_flow):
     their cell count from the mid-depth vertical velocity, and their strength."""
     if cfg.geometry.type != "rough_channel" or not (run_dir / "snapshots").is_dir():
         return {}
     try:
-        cs = uniform_flow.cross_section_flow(run_dir, cfg, t_from)
+        cs = uniform_flow.cross_section_flow(run_dir, cfg, t_from, t_to=t_to)
         g = cfg.geometry
         with warnings.catch_warnings():       # the half width's rounding was reported when the run started
             warnings.simplefilter("ignore")

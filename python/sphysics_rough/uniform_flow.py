@@ -120,14 +120,15 @@ def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float, table: pd.
                               + f" (steady means < {100 * STEADY_CHANGE:g} % and < {100 * STEADY_USTAR:g} %; {hint})"}
 
 
-def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_band: float = 0.05) -> pd.DataFrame:
+def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_band: float = 0.05,
+                          t_to: float | None = None) -> pd.DataFrame:
     """Time- and reach-averaged u, u_rms, w_rms (and nu_t where the snapshots hold it) in layers
-    of one dx over the snapshots from ``t_from`` on; y above the datum. In 3D only particles within ``centreline_band`` of the
-    centreline (y = width/2) count."""
+    of one dx over the snapshots from ``t_from`` on (to ``t_to``, default the last); y above the
+    datum. In 3D only particles within ``centreline_band`` of the centreline (y = width/2) count."""
     dx, datum = cfg.geometry.dx, cfg.datum
     frames = []
     for t, df in io.snapshot_frames(run_dir):
-        if t < t_from - 1e-12:
+        if t < t_from - 1e-12 or (t_to is not None and t > t_to + 1e-12):
             continue
         f = df[df.kind == 0]
         if cfg.dim == 3:
@@ -146,16 +147,17 @@ def mean_velocity_profile(run_dir, cfg: CaseConfig, t_from: float, centreline_ba
 
 
 def cross_section_flow(run_dir, cfg: CaseConfig, t_from: float, batches: int = 8,
-                       cell: float | None = None) -> pd.DataFrame:
+                       cell: float | None = None, t_to: float | None = None) -> pd.DataFrame:
     """The mean flow in the channel's cross-section (3D): the fluid above the datum binned in
     squares of ``cell`` (default 2 dx) across the width (y) and over the height, averaged along
-    the reach and over the snapshots from ``t_from`` on, split into ``batches`` consecutive groups
+    the reach and over the snapshots from ``t_from`` on (to ``t_to``), split into ``batches`` consecutive groups
     of snapshots (batch means, for the sampling uncertainty). Columns: batch, y (bin centre,
     lateral), height (bin centre above the datum), u, v, w (means) and samples."""
     if cfg.dim != 3:
         raise ValueError(f"cross_section_flow needs a 3D run (dim = 3), got dim = {cfg.dim}")
     snaps = io.list_snapshots(run_dir)
-    snaps = snaps[snaps.time >= t_from - 1e-12].reset_index(drop=True)
+    snaps = snaps[(snaps.time >= t_from - 1e-12) & ((snaps.time <= t_to + 1e-12) if t_to is not None else True)]
+    snaps = snaps.reset_index(drop=True)
     if len(snaps) < 2 * batches:
         raise ValueError(f"cross_section_flow: {len(snaps)} snapshots from t = {t_from:g} s on in {run_dir}; "
                          f"batches = {batches} needs at least {2 * batches}")
