@@ -136,6 +136,7 @@ py.install_sources(
   'python/sphysics_rough/cli.py',
   'python/sphysics_rough/resources.py',
   'python/sphysics_rough/errors.py',
+  'python/sphysics_rough/command.py',
   subdir: 'sphysics_rough')
 
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')

@@ -336,3 +336,18 @@ def test_secondary_flow_counts_cells_from_the_vertical_velocity():
                                     span=0.22)
     assert three["sign_changes"] == 3
     assert three["secondary_max_rel"] == pytest.approx(0.025, rel=0.3)   # ~0.01 m/s against u = 0.4 m/s
+
+
+def test_one_console_command_dispatches_to_each_job(capsys):
+    from sphysics_rough import command
+    assert command.main(["--help"]) == 0
+    text = capsys.readouterr().out
+    assert all(name in text for name in command.SUBCOMMANDS)
+    for name in command.SUBCOMMANDS:          # every subcommand is its module's command line
+        with pytest.raises(SystemExit) as exc:
+            command.main([name, "--help"])
+        assert exc.value.code == 0
+        assert "usage:" in capsys.readouterr().out
+    # a case name alone is `run CASE`: the case runner's --list
+    assert command.main(["--list"]) == 0 and "condition8" in capsys.readouterr().out
+    assert command.main(["run", "--list"]) == 0 and "condition8" in capsys.readouterr().out

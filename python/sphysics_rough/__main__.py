@@ -1,6 +1,7 @@
-"""`python -m sphysics_rough` is the case runner (see sphysics_rough.case)."""
+"""`python -m sphysics_rough` is the console command `sphysics-rough` (sphysics_rough.command):
+a subcommand per job; a case name alone runs that case."""
 import sys
 
-from .case import main
+from .command import main
 
 sys.exit(main())
