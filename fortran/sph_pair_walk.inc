@@ -30,8 +30,9 @@ if (seam_i) then
     dr = xi - pos(:, j)
     ! anint(dr / period) without the libm call: |dr| < period, so the image is -1, 0 or 1, and
     ! truncating 2 dr / period gives exactly anint's rounding half away from zero (one vector
-    ! instruction; inv_period = 0 on the other axes gives 0 there)
-    img = aint(2.0_wp * (dr * inv_period))
+    ! instruction; inv_period = 0 on the other axes gives 0 there); the clamp guards a dr that
+    ! rounds to a whole period
+    img = min(1.0_wp, max(-1.0_wp, aint(2.0_wp * (dr * inv_period))))
     dr = dr - period * img
     keep = .true.
     if (walk_seam_rule .and. img(1) /= 0.0_wp) keep = grid_seam_pair_kept(g, xi(1), pos(1, j))

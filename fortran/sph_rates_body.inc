@@ -31,15 +31,15 @@ real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
 real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
 ! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
-real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), vj, gw_b
+real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim)
 logical :: seam_i, keep
 real(wp) :: img(ndim)
 ! pressure_form = 1 only: sum_j V_j (P_j - P_i) grad W and the correction matrix (per image, then total)
-real(wp) :: pg_img(ndim), kgc_img(ndim * ndim), pg_i(ndim), kgc_i(ndim * ndim), vol_j, pdiff
-real(wp) :: ps_img(ndim), ps_i(ndim), det_i, wdiff, t_w(g%max_nb)
+real(wp) :: pg_i(ndim), kgc_i(ndim * ndim), vol_j
+real(wp) :: ps_i(ndim), det_i, wdiff, t_w(g%max_nb + lanes - 1)
 logical :: diff_form
 ! strain average and shifting sums (optional terms)
-real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r, clump
+real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r
 real(wp) :: shift(ndim), nrm(ndim), len_n, len_s
 logical :: do_avg, do_shift, walk_seam_rule
 ! per-thread scratch of the passes, one slot per list entry, component-major (structure of arrays)
@@ -78,9 +78,9 @@ do_shift = prm%shift%active
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
 !$omp          do_avg, do_shift, walk_seam_rule) &
-!$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, clump, shift, nrm, len_n, len_s) &
-!$omp   private(pg_img, kgc_img, pg_i, kgc_i, vol_j, pdiff, ps_img, ps_i, det_i, wdiff, t_w) &
-!$omp   private(a, b, tau_i, grad_i, sgn2, stress, vj, gw_b, t_f, ddt, drho_h, keep, img) &
+!$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
+!$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
+!$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
 !$omp   private(n_vel, n_vvisc, n_mass, n_rho, n_pr, n_vol, n_fluid, n_sound, n_nu_t, n_tau) &
 !$omp   private(k0, l, mp, l_drho, l_acc, l_xsph, l_grad, l_pg, l_ps, l_kgc, l_num, l_den, l_gc, l_gn, l_div, l_gu) &
 !$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &

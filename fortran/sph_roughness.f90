@@ -83,7 +83,10 @@ contains
     d = p%dim
     wall_k = 0.0_wp
     if (opt%wall_drag_cd > 0.0_wp .and. d == 3) wall_k = 0.5_wp * opt%wall_drag_cd / opt%wall_drag_thickness
-    if (opt%drag_cd <= 0.0_wp .and. wall_k <= 0.0_wp) return
+    if (opt%drag_cd <= 0.0_wp .and. wall_k <= 0.0_wp) then
+      p%drag_acc(1:p%n) = 0.0_wp
+      return
+    end if
     !$omp parallel do default(none) shared(p, rough, opt, d, wall_k) private(i, k, speed, y)
     do i = 1, p%n
       p%drag_acc(i) = 0.0_wp

@@ -307,3 +307,27 @@ def test_keyboard_interrupt_in_the_api_stops_at_a_step_boundary():
     a, b = ref.state(), sim.state()
     for key in ("pos", "vel", "rho"):
         assert np.array_equal(a[key], b[key]), key
+
+
+def test_momentum_budget_after_a_restore(tmp_path):
+    """The drag of the last evaluation travels in the checkpoint, so the first diagnostics row of a
+    resumed run has the budget of the interrupted one; a checkpoint without it (written before the
+    array existed) gives NaN for the drag and boundary terms until the next step, not a wrong 0."""
+    cfg = load_case("condition8", quick=True)
+    part = sr.Simulation(cfg, threads=1)
+    part.run(until=0.03, output_every=0.04, progress=False)
+    before = part.record_diagnostics()
+    assert before["force_drag"] < 0
+    ck = checkpoint.write_checkpoint(part, tmp_path / "ck.h5", checkpoint.Schedule(0.04, 0.04, 0.08, 0.0))
+    sim = sr.Simulation(checkpoint.config_of(checkpoint.read_checkpoint(ck)), threads=1)
+    checkpoint.restore(sim, checkpoint.read_checkpoint(ck))
+    after = sim.record_diagnostics()
+    assert after["force_drag"] == before["force_drag"] and after["force_boundary"] == before["force_boundary"]
+    with h5py.File(ck, "a") as fh:          # an older checkpoint: no drag_acc
+        del fh["particles"]["drag_acc"]
+    old = sr.Simulation(cfg, threads=1)
+    checkpoint.restore(old, checkpoint.read_checkpoint(ck))
+    row = old.record_diagnostics()
+    assert np.isnan(row["force_drag"]) and np.isnan(row["force_boundary"])
+    old.advance(max_steps=1)
+    assert old.record_diagnostics()["force_drag"] < 0

@@ -86,10 +86,14 @@ def _checked(ds, path: Path):
                              f"corrupted; resume from a copy, or start the run again")
     return data
 
-#: Every per-particle array of particles_t except the permutation scratch (rwork, iwork).
+#: Every per-particle array of particles_t except the permutation scratch (rwork, iwork) and the
+#: pair loop's packed records (pair_fields, rewritten at every force evaluation).
 PARTICLE_ARRAYS = ("pos", "vel", "rho", "mass", "press", "sound", "p_over_rho2", "kind", "id", "acc",
                    "drho", "xsph", "vel_visc", "vel_grad", "sps_tau", "nu_t", "visc_rate", "pos_start",
                    "vel_start", "rho_start", "shift")
+#: Arrays added since the format was fixed: written, read where the file has them (an older
+#: checkpoint restores without them: the drag of the budget is then NaN until the next step).
+OPTIONAL_ARRAYS = ("drag_acc",)
 
 
 class RunInterrupted(Exception):
@@ -129,7 +133,7 @@ def write_checkpoint(sim, path: str | Path, schedule: Schedule) -> Path:
             fh.attrs[key] = float(getattr(schedule, key))
         fh.attrs["attrs_sha256"] = _attrs_digest({k: fh.attrs[k] for k in fh.attrs})
         grp = fh.create_group("particles")
-        for name, view in sim.core_arrays(PARTICLE_ARRAYS).items():
+        for name, view in sim.core_arrays(PARTICLE_ARRAYS + OPTIONAL_ARRAYS).items():
             _dataset(grp, name, np.asarray(view))
         ref = sim.neighbour_reference()
         if ref is not None:
@@ -176,6 +180,8 @@ def read_checkpoint(path: str | Path) -> dict:
         if missing or "diagnostics" not in fh:
             raise ValueError(f"checkpoint {path} is incomplete: no {', '.join(missing) or 'diagnostics'}")
         arrays = {name: _checked(fh["particles"][name], path) for name in PARTICLE_ARRAYS}
+        arrays.update({name: _checked(fh["particles"][name], path) for name in OPTIONAL_ARRAYS
+                       if name in fh["particles"]})
         n = int(attrs["n"])
         short = [name for name, a in arrays.items() if a.shape[-1] != n]
         if short:

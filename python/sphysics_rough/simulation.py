@@ -49,6 +49,7 @@ class Simulation:
         # virtual instruments, sampled by the core during advance (None: the case defines none)
         self.probes = ProbeRecorder.for_case(self._core, config)
         self._diag_rows: list[dict] = []
+        self._rates_stale = False     # True after restoring a checkpoint without its last rates
         self.output_dir: Path | None = None
         self._resume_schedule = None   # set by checkpoint.restore: the run continues its outputs
 
@@ -167,6 +168,8 @@ class Simulation:
         without outputs or diagnostics (run() is the loop with them); returns the steps taken."""
         step0 = self.step
         self._core.advance(float(until), int(max_steps))
+        if self.step > step0:
+            self._rates_stale = False
         return self.step - step0
 
     def record_diagnostics(self) -> dict:
@@ -207,6 +210,8 @@ class Simulation:
                 raise ValueError(f"checkpoint array {name!r} has shape {data.shape}, the core {view.shape}")
             view[...] = data
         core.set_clock(float(clock["time"]), float(clock["dt"]), float(clock["dt_last"]), int(clock["step"]))
+        # an older checkpoint has no drag of its last evaluation: the budget waits for the next one
+        self._rates_stale = "drag_acc" not in arrays
         if neighbour_reference is not None:
             core.restore_neighbour_list(neighbour_reference)
 
@@ -220,6 +225,7 @@ class Simulation:
         velocity gradient are refreshed in the core arrays (view them); the SPS stress and eddy
         viscosity computed from that gradient are used by the next evaluation."""
         self._core.evaluate_rates()
+        self._rates_stale = False
 
     def state(self) -> dict[str, np.ndarray]:
         """A copy of the particle state in original particle order; vectors are (n, dim)."""
@@ -291,7 +297,7 @@ class Simulation:
         area = cfg.geometry.length * (cfg.geometry.width * (0.5 if cfg.geometry.symmetry_y else 1.0)
                                       if cfg.dim == 3 else 1.0)
         scale = 1.0 / (area * cfg.physics.rho0)
-        if self.step == 0:   # no force evaluation yet
+        if self.step == 0 or self._rates_stale:   # no force evaluation of this state yet
             return {"force_gravity": gravity * scale, "force_drag": float("nan"), "force_boundary": float("nan")}
         return {"force_gravity": gravity * scale, "force_drag": drag * scale,
                 "force_boundary": (total - gravity - drag) * scale}
@@ -353,6 +359,7 @@ class Simulation:
                 target = min(next_output, until)
                 t0, s0 = _time.perf_counter(), self.step
                 self._core.advance(target, chunk)
+                self._rates_stale = False
                 elapsed = _time.perf_counter() - t0
                 if self.probes is not None:
                     self.probes.flush()   # samples reach probes.h5 as the run goes
