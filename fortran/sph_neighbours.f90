@@ -109,8 +109,10 @@ contains
     g%skin = max(0.0_wp, g%skin)
     cell_min = 2.0_wp * opt%h + g%skin
     g%cut2 = cell_min**2
-    ! list pairs stay within 2h + 2 skin of each other; wider still for round-off
-    g%seam_width = 2.0_wp * (cell_min + g%skin)
+    ! list pairs stay within 2h + 2 skin of each other (built within 2h + skin, each moving less
+    ! than skin/2 before the next build): a particle farther than that from a seam has no pair
+    ! across it; a quarter more for round-off (a particle inside the band only pays for the image)
+    g%seam_width = 1.25_wp * (cell_min + g%skin)
     ncell_real = 1.0_wp
     do d = 1, opt%dim
       length = opt%domain_max(d) - opt%domain_min(d)
