@@ -331,3 +331,26 @@ def test_momentum_budget_after_a_restore(tmp_path):
     assert np.isnan(row["force_drag"]) and np.isnan(row["force_boundary"])
     old.advance(max_steps=1)
     assert old.record_diagnostics()["force_drag"] < 0
+
+
+def test_a_checkpoint_from_before_a_new_parameter_resumes(tmp_path):
+    """A run written before physics.sps_side_walls existed resumes with the value that reproduces
+    it (config_of fills it in); the stored case text then lacks the key, which must not read as a
+    changed case."""
+    cfg = load_case("condition8", quick=True)
+    sim = sr.Simulation(cfg, threads=1)
+    sim.run(until=0.01, output_every=0.01, progress=False)
+    ck = checkpoint.write_checkpoint(sim, tmp_path / "ck.h5", checkpoint.Schedule(0.02, 0.01, 0.02, 0.0))
+    with h5py.File(ck, "a") as fh:       # the case text as an older version wrote it
+        text = fh.attrs["case_toml"]
+        text = text.decode() if isinstance(text, bytes) else str(text)
+        fh.attrs["case_toml"] = "\n".join(l for l in text.splitlines() if not l.startswith("sps_side_walls")) + "\n"
+        fh.attrs["attrs_sha256"] = checkpoint._attrs_digest({k: fh.attrs[k] for k in fh.attrs})
+    data = checkpoint.read_checkpoint(ck)
+    assert "sps_side_walls" not in data["case_toml"]
+    old = sr.Simulation(checkpoint.config_of(data), threads=1)
+    checkpoint.restore(old, data)
+    old.run(until=0.02, output_every=0.01, progress=False)
+    with pytest.raises(ValueError, match="different case configuration"):
+        other = load_case("condition8", quick=True, overrides={"bed.drag_cd": 1.0})
+        checkpoint.restore(sr.Simulation(other, threads=1), data)

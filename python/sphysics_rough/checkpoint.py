@@ -213,7 +213,9 @@ def config_of(ckpt: dict) -> CaseConfig:
 def restore(sim, ckpt: dict) -> Schedule:
     """Overwrites the state of a freshly set-up Simulation of the same case with a checkpoint."""
     a = ckpt["attrs"]
-    if sim.config.to_toml() != ckpt["case_toml"]:
+    # against the stored case as config_of reads it (an older run's file lacks the parameters added
+    # since, which config_of fills with the values that reproduce it)
+    if sim.config.to_toml() not in (ckpt["case_toml"], config_of(ckpt).to_toml()):
         raise ValueError("the checkpoint was written by a different case configuration: resume it with "
                          "the configuration stored in the checkpoint (checkpoint.config_of)")
     if int(a["n"]) != sim.n_particles or int(a["dim"]) != sim.config.dim:
