@@ -191,7 +191,7 @@ class PhysicsConfig(_Section):
     sps_blend: float = _field(1.0, lo=0.0, hi=10.0, doc="modified SPS: factor f on the mixing length")
     sps_wake: float = _field(0.2, lo=0.0, hi=1.0, doc="modified SPS: Coles wake strength in l_m")
     sps_side_walls: bool = _field(True, doc="modified SPS in 3D: the mixing length is at most kappa x the distance "
-                                            "to the nearer side wall (docs/3d.md)")
+                                            "to the nearer side wall (docs/three-d.md)")
     tensile_correction: bool = _field(False, doc="Monaghan (2000) tensile correction, W(dx); the sphysics-2.2 "
                                       "profile applies upstream's rule instead (cubic only, dp = 2h/3)")
     profile: str = _field("default", choices=PROFILES, doc="numerics profile: default (corrected) or "
