@@ -2,12 +2,14 @@
 markdown table for the docs, one column per run.
 
 usage: python tools/compare_runs.py RUN [RUN ...] --from T [--to T2] [--labels A B ...] [--csv FILE]
+                                   [--figure PATH]
 
 For each run, averaged over t = T .. T2 (default: to the end of the run): U of the fluid above
 the datum (the momentum balance's U) and its steadiness verdict, u*_total, the centreline probe
 profile's U, the profile RMSE against the rough log law (metrics registry), the log-law fit, the
 secondary cells from the cross-section (3D) and the cost (particles, h/dx, steps per simulated
-second, M particle-steps/s over the whole run, wall time).
+second, M particle-steps/s over the whole run, wall time). --figure draws U(t) of the runs and
+their mean velocity profiles over the window against the rough log law (PATH.png and PATH.pdf).
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ import pandas as pd
 
 from sphysics_rough import io, metrics, report, uniform_flow
 from sphysics_rough.config import CaseConfig
+from sphysics_rough.plotting import _save, subplots
 
 ROWS = [
     ("dim", "dimension", "{:.0f}"),
@@ -77,6 +80,40 @@ def one_run(run: Path, t_from: float, t_to: float | None) -> dict:
     }
 
 
+def figure(runs: list[Path], labels: list[str], t_from: float, t_to: float | None, path: Path) -> list[Path]:
+    fig, (a1, a2) = subplots(1, 2, figsize=(11, 4.2))
+    cfg = None
+    for run, lab in zip(runs, labels):
+        cfg = CaseConfig.from_toml(run / "case.toml", resolved=True)
+        diag = io.read_diagnostics(run)
+        if t_to is not None:
+            diag = diag[diag.time <= t_to + 1e-9]
+        a1.plot(diag.time, diag.bulk_u, label=lab)
+        prof = uniform_flow.mean_velocity_profile(run, cfg, t_from, t_to=t_to)
+        prof = prof[(prof.y > 0) & (prof.y <= cfg.geometry.fill_depth)]
+        a2.plot(prof.u, 1000 * prof.y, "o-", ms=3, label=lab)
+    fl = cfg.flow
+    if fl.measured_u > 0:
+        a1.axhline(fl.measured_u, color="k", ls="--", lw=0.8, label=f"Table 3.1 U = {fl.measured_u:g} m/s")
+    a1.axvspan(t_from, t_to if t_to is not None else a1.get_xlim()[1], color="0.9", zorder=0)
+    a1.set_xlabel("t [s]")
+    a1.set_ylabel("U of the fluid above the datum [m/s]")
+    a1.grid(alpha=0.3)
+    a1.legend(fontsize=7)
+    y = np.linspace(0.002, cfg.geometry.fill_depth, 60)
+    u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
+    ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
+    a2.plot(uniform_flow.rough_log_law(y, u_star, ks), 1000 * y, "k-", lw=1,
+            label=f"rough log law, u* = {u_star:.3g} m/s, ks = {1000 * ks:g} mm")
+    a2.set_xlabel("mean u over the window (centreline band in 3D) [m/s]")
+    a2.set_ylabel("height above the datum [mm]")
+    a2.grid(alpha=0.3)
+    a2.legend(fontsize=7)
+    fig.suptitle(f"{cfg.name}: window t = {t_from:g}-{t_to if t_to is not None else 'end'} s", fontsize=10)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("runs", nargs="+", type=Path)
@@ -84,6 +121,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--to", dest="t_to", type=float, default=None, help="end of the window [s] (default: run end)")
     ap.add_argument("--labels", nargs="+", default=None)
     ap.add_argument("--csv", default=None)
+    ap.add_argument("--figure", type=Path, default=None, help="U(t) and the profiles (PATH.png, PATH.pdf)")
     args = ap.parse_args(argv)
     labels = args.labels or [r.name for r in args.runs]
     if len(labels) != len(args.runs):
@@ -100,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     print("\n".join(lines))
     if args.csv:
         table.to_csv(args.csv)
+    if args.figure:
+        figure(args.runs, labels, args.t_from, args.t_to, args.figure)
     return 0
 
 
