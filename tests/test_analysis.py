@@ -166,3 +166,23 @@ def test_detrended_fluctuations_remove_a_drift():
     assert np.allclose(flat.rms, 5e-4 / np.sqrt(2), rtol=0.01) and np.allclose(flat.drift, -6e-4, rtol=0.01)
     raw = analysis.surface_statistics(data)
     assert np.all(raw.rms > 3 * flat.rms)
+
+
+def test_table_3_1_rows_against_the_rough_log_law():
+    """The depth mean of the rough log law with a row's u* and ks (y above the zero datum, from
+    the datum to the surface) against the row's U: condition 8 is consistent (within 1 %), the
+    shallow conditions 1 and 2 are not (their log law gives 10-12 % less than U), so no profile can
+    match both their U and their log law; docs/three-d.md (the 2D profile shape). This pins the
+    mapping: heights above the datum, ks and h in metres, U the depth mean."""
+    from sphysics_rough.case import load_case
+    from sphysics_rough.reference import rough_log_law
+
+    def implied(cond):
+        cfg = load_case(f"condition{cond}")
+        fl, h = cfg.flow, cfg.geometry.fill_depth
+        y = np.linspace(1e-6, h, 40001)
+        u = np.maximum(rough_log_law(y, fl.measured_u_star, fl.measured_ks), 0.0)
+        return float(u.mean()) / fl.measured_u - 1.0
+
+    assert abs(implied(8)) < 0.01
+    assert implied(2) < -0.10 and implied(1) < -0.08
