@@ -10,13 +10,11 @@ case (kernel_wendland)
   w = ker%a_w * kq_t3 * kq_t * (2.0_wp * q + 1.0_wp)
   f = -5.0_wp * ker%a_f * kq_t3
 case default
-  ! cubic spline (Monaghan & Lattanzio 1985)
-  if (q <= 1.0_wp) then
-    w = ker%a_w * (1.0_wp - 1.5_wp * q * q + 0.75_wp * q * q * q)
-    f = ker%a_f * (-3.0_wp + 2.25_wp * q)
-  else
-    kq_t = 2.0_wp - q
-    w = 0.25_wp * ker%a_w * kq_t * kq_t * kq_t
-    f = -0.75_wp * ker%a_f * kq_t * kq_t / q
-  end if
+  ! cubic spline (Monaghan & Lattanzio 1985); both pieces evaluated and one picked, so that the
+  ! pair loops stay branch-free and vectorise (the outer piece's 1/q is not used where q <= 1,
+  ! q = 0 included; max() keeps its value finite)
+  kq_t = 2.0_wp - q
+  kq_t3 = 0.25_wp * ker%a_w * kq_t * kq_t * kq_t
+  w = merge(ker%a_w * (1.0_wp - 1.5_wp * q * q + 0.75_wp * q * q * q), kq_t3, q <= 1.0_wp)
+  f = merge(ker%a_f * (-3.0_wp + 2.25_wp * q), -0.75_wp * ker%a_f * kq_t * kq_t / max(q, 1.0_wp), q <= 1.0_wp)
 end select

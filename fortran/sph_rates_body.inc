@@ -24,7 +24,9 @@ real(wp), intent(inout) :: strain_avg(n)
 ! particle shifting: shift, velocity and density corrections (sph_shifting)
 real(wp), intent(inout) :: shift_out(2 * ndim + 1, n)
 
-integer, parameter :: lanes = pair_lanes
+! 4 lanes in 3D (about a hundred pairs per particle); in 2D (about twenty) the padding and the lane
+! totals cost more than the vector sums save: one lane, the plain sums in list order
+integer, parameter :: lanes = 1 + (pair_lanes - 1) * (ndim - 2)      ! pair_lanes in 3D, 1 in 2D
 integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
@@ -55,9 +57,8 @@ real(wp) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndi
             n_rho(g%max_nb + lanes - 1), n_pr(g%max_nb + lanes - 1), n_vol(g%max_nb + lanes - 1), &
             n_fluid(g%max_nb + lanes - 1), n_sound(g%max_nb + lanes - 1), n_nu_t(g%max_nb + lanes - 1), &
             n_tau(g%max_nb + lanes - 1)
-! The sums over the pairs: `lanes` (4) interleaved partial sums per quantity (slot k feeds lane
-! mod(k - 1, lanes) + 1), added as (1 + 2) + (3 + 4) at the end (written out: a call into the
-! parent module would not be inlined). The lanes are independent, so the
+! The sums over the pairs: `lanes` interleaved partial sums per quantity (slot k feeds lane
+! mod(k - 1, lanes) + 1), added in lane order at the end (sum over the lanes). The lanes are independent, so the
 ! compiler vectorises them, and the order of the additions is fixed in the source: the result is
 ! the same whatever the vector width (native or portable build) and the number of threads.
 integer :: k0, l, mp
@@ -131,6 +132,7 @@ do i = 1, n
       if (pair_kind >= pair_sps_stress) tau_i = sps_tau(:, i) * sgn2
     end if
     if (kind(i) == kind_fluid) then
+      ! @slots-gather-begin (the generator drops this loop where the table says direct_reads)
       ! pass 1: the neighbours' fields into their slots, from their packed records
       do k = 1, m
         j = jl(k)
@@ -149,6 +151,7 @@ do i = 1, n
           n_tau(k) = pf(2 * ndim + pf_tau, j)
         end if
       end do
+      ! @slots-gather-end
       ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
       ! vectorises it (the same operations in the same order per pair as a scalar loop: bitwise)
       do k = 1, m
@@ -258,9 +261,14 @@ do i = 1, n
         end do
       end if
       ! the sums (lanes: see the declarations)
+      ! lane 1 starts from the running sums (so that with one lane the additions are those of a
+      ! plain loop over the list, image after image)
       l_drho = 0.0_wp
       l_acc = 0.0_wp
       l_xsph = 0.0_wp
+      l_drho(1) = drho_i
+      l_acc(1, :) = acc_i
+      l_xsph(1, :) = xsph_i
       !GCC$ novector
       do k0 = 0, mp - lanes, lanes
         do l = 1, lanes
@@ -269,19 +277,20 @@ do i = 1, n
         end do
         do a = 1, ndim
           do l = 1, lanes
-            l_acc(l, a) = l_acc(l, a) + t_acc(k0 + l, a)
-            l_xsph(l, a) = l_xsph(l, a) + t_xsph(k0 + l, a)
+            l_acc(l, a) = l_acc(l, a) - sgn(a) * t_acc(k0 + l, a)
+            l_xsph(l, a) = l_xsph(l, a) - sgn(a) * t_xsph(k0 + l, a)
           end do
         end do
       end do
-      drho_i = drho_i + ((l_drho(1) + l_drho(2)) + (l_drho(3) + l_drho(4)))
+      drho_i = sum(l_drho(:))
       do a = 1, ndim
-        acc_i(a) = acc_i(a) - sgn(a) * ((l_acc(1, a) + l_acc(2, a)) + (l_acc(3, a) + l_acc(4, a)))
-        xsph_i(a) = xsph_i(a) - sgn(a) * ((l_xsph(1, a) + l_xsph(2, a)) + (l_xsph(3, a) + l_xsph(4, a)))
+        acc_i(a) = sum(l_acc(:, a))
+        xsph_i(a) = sum(l_xsph(:, a))
       end do
       if (pair_kind >= pair_sps_stress) then
         ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
         l_grad = 0.0_wp
+        l_grad(1, :) = grad_i
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           do b = 1, ndim
@@ -290,14 +299,14 @@ do i = 1, n
             end do
             do a = 1, ndim
               do l = 1, lanes
-                l_grad(l, a + ndim * (b - 1)) = l_grad(l, a + ndim * (b - 1)) &
-                                                - n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1)
+                l_grad(l, a + ndim * (b - 1)) = l_grad(l, a + ndim * (b - 1)) + sgn2(a + ndim * (b - 1)) &
+                                                * (-n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1))
               end do
             end do
           end do
         end do
         do a = 1, ndim * ndim
-          grad_i(a) = grad_i(a) + sgn2(a) * ((l_grad(1, a) + l_grad(2, a)) + (l_grad(3, a) + l_grad(4, a)))
+          grad_i(a) = sum(l_grad(:, a))
         end do
       end if
       if (diff_form) then
@@ -329,17 +338,19 @@ do i = 1, n
           end do
         end do
         do a = 1, ndim
-          pg_i(a) = pg_i(a) + sgn(a) * ((l_pg(1, a) + l_pg(2, a)) + (l_pg(3, a) + l_pg(4, a)))
-          ps_i(a) = ps_i(a) + sgn(a) * ((l_ps(1, a) + l_ps(2, a)) + (l_ps(3, a) + l_ps(4, a)))
+          pg_i(a) = pg_i(a) + sgn(a) * sum(l_pg(:, a))
+          ps_i(a) = ps_i(a) + sgn(a) * sum(l_ps(:, a))
         end do
         do a = 1, ndim * ndim
-          kgc_i(a) = kgc_i(a) + sgn2(a) * ((l_kgc(1, a) + l_kgc(2, a)) + (l_kgc(3, a) + l_kgc(4, a)))
+          kgc_i(a) = kgc_i(a) + sgn2(a) * sum(l_kgc(:, a))
         end do
       end if
       if (do_avg) then
         ! the modified SPS: Shepard average of the strain rate over the fluid neighbours (sph_turbulence)
         l_num = 0.0_wp
         l_den = 0.0_wp
+        l_num(1) = num_s
+        l_den(1) = den_s
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           do l = 1, lanes
@@ -349,8 +360,8 @@ do i = 1, n
             l_den(l) = l_den(l) + l_vj(l)
           end do
         end do
-        num_s = num_s + ((l_num(1) + l_num(2)) + (l_num(3) + l_num(4)))
-        den_s = den_s + ((l_den(1) + l_den(2)) + (l_den(3) + l_den(4)))
+        num_s = sum(l_num(:))
+        den_s = sum(l_den(:))
       end if
       if (do_shift) then
         ! particle shifting (sph_shifting): the concentration gradient with the anti-clumping factor
@@ -362,6 +373,13 @@ do i = 1, n
         l_div = 0.0_wp
         l_gu = 0.0_wp
         l_grho = 0.0_wp
+        l_gc(1, :) = grad_c
+        l_gn(1, :) = grad_n
+        l_div(1) = div_r
+        do b = 1, ndim
+          l_gu(1, 1 + ndim * (b - 1):ndim * b) = grad_u(:, b)
+        end do
+        l_grho(1, :) = grad_rho
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           do l = 1, lanes
@@ -388,16 +406,16 @@ do i = 1, n
             end do
           end do
         end do
-        div_r = div_r + ((l_div(1) + l_div(2)) + (l_div(3) + l_div(4)))
+        div_r = sum(l_div(:))
         do a = 1, ndim
-          grad_c(a) = grad_c(a) + ((l_gc(1, a) + l_gc(2, a)) + (l_gc(3, a) + l_gc(4, a)))
-          grad_n(a) = grad_n(a) + ((l_gn(1, a) + l_gn(2, a)) + (l_gn(3, a) + l_gn(4, a)))
-          grad_rho(a) = grad_rho(a) + ((l_grho(1, a) + l_grho(2, a)) + (l_grho(3, a) + l_grho(4, a)))
+          grad_c(a) = sum(l_gc(:, a))
+          grad_n(a) = sum(l_gn(:, a))
+          grad_rho(a) = sum(l_grho(:, a))
         end do
         do b = 1, ndim
           do a = 1, ndim
             k = a + ndim * (b - 1)
-            grad_u(a, b) = grad_u(a, b) + ((l_gu(1, k) + l_gu(2, k)) + (l_gu(3, k) + l_gu(4, k)))
+            grad_u(a, b) = sum(l_gu(:, k))
           end do
         end do
       end if

@@ -61,10 +61,34 @@ def family_source(name: str, fam: dict, axes: dict, src_dir: Path) -> str:
         routine = "_".join([fam["routine"]] + [axes[a]["names"][c] for a, c in zip(fam["axes"], combo)])
         consts = ", ".join(f"{a} = {axes[a]['values'][c]}" for a, c in zip(fam["axes"], combo))
         out += ["", f"  {pure}subroutine {routine}({fam['dummies']})", f"    integer, parameter :: {consts}"]
-        out += body
+        rule = fam.get("direct_reads")
+        out += direct_reads(body, rule) if rule and rule["when"].replace(" ", "") in consts.replace(" ", "").split(",") \
+            else body
         out.append(f"  end subroutine {routine}")
     out += ["", f"end submodule {fam['parent']}_specialised", ""]
     return "\n".join(_wrap(line) for line in out)
+
+
+def direct_reads(body: list[str], rule: dict) -> list[str]:
+    """The body with its gather loop (between the @slots-gather markers) dropped and every read of a
+    slot field replaced by a read of the packed record (the table's direct_reads rule)."""
+    out, skipping = [], False
+    slot_names = "|".join(list(rule["fields"]) + list(rule["vectors"]))
+    for line in body:
+        if "@slots-gather-begin" in line:
+            skipping = True
+        if skipping:
+            skipping = "@slots-gather-end" not in line
+            continue
+        # the padding's slot assignments have nothing left to set
+        if re.match(rf"\s*({slot_names})\(k(, :)?\) = ", line):
+            continue
+        for name, offset in rule["fields"].items():
+            line = re.sub(rf"\b{name}\((k0 \+ l|k)\)", lambda m, o=offset: f"pf({o}, jl({m.group(1)}))", line)
+        for name, offset in rule["vectors"].items():
+            line = re.sub(rf"\b{name}\((k0 \+ l|k), a\)", lambda m, o=offset: f"pf({o}, jl({m.group(1)}))", line)
+        out.append(line)
+    return out
 
 
 def _wrap(line: str, width: int = 130) -> str:
