@@ -146,7 +146,7 @@ install_subdir('data', install_dir: py.get_install_dir() / 'sphysics_rough')
 # runs them).
 test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
   link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
-test('fortran_core', executable('test_core', 'ftest/test_core.f90',
+test('fortran_core', executable('test_core', 'ftest/test_core.f90', 'ftest/unit_checks.f90',
   link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
-test('fortran_neighbours', executable('test_neighbours', 'ftest/test_neighbours.f90',
+test('fortran_neighbours', executable('test_neighbours', 'ftest/test_neighbours.f90', 'ftest/unit_checks.f90',
   link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')

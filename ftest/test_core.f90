@@ -5,12 +5,12 @@ program test_core
   use sph_kinds, only: wp
   use sph_forces, only: kgc_det, kgc_solve
   use sph_mls_filter, only: solve_first_column
+  use unit_checks, only: check, failures
   implicit none
   real(wp) :: m2(4), m3(9), s2(2), s3(3), x2(2), x3(3), a(4, 4), beta(4), res(4), e1(4), full(4, 4)
-  integer :: failures, n
+  integer :: n
   logical :: singular
 
-  failures = 0
   ! 2D: M = [[2, 0.5], [0.5, 1]] (column order), det 1.75; M x = s
   m2 = [2.0_wp, 0.5_wp, 0.5_wp, 1.0_wp]
   s2 = [1.0_wp, -2.0_wp]
@@ -46,12 +46,6 @@ program test_core
 
 contains
 
-  subroutine check(name, ok)
-    character(len=*), intent(in) :: name
-    logical, intent(in) :: ok
-    print '(a,a,a)', merge('ok   ', 'FAIL ', ok), ': ', name
-    if (.not. ok) failures = failures + 1
-  end subroutine check
 
   pure real(wp) function det3(m)
     real(wp), intent(in) :: m(3, 3)

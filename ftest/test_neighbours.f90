@@ -10,9 +10,9 @@ program test_neighbours
   use sph_options, only: options_t
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_neighbours, only: grid_t, grid_init, grid_update
+  use unit_checks, only: check, failures
   implicit none
-  integer :: failures, sym
-  failures = 0
+  integer :: sym
   do sym = 0, 1
     call run_case(sym)
   end do
@@ -98,10 +98,4 @@ contains
     call check(trim(label) // ': the lists are not empty', nlist > 10 * n)
   end subroutine run_case
 
-  subroutine check(name, ok)
-    character(len=*), intent(in) :: name
-    logical, intent(in) :: ok
-    print '(a,a,a)', merge('ok   ', 'FAIL ', ok), ': ', name
-    if (.not. ok) failures = failures + 1
-  end subroutine check
 end program test_neighbours
