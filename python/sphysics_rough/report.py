@@ -513,7 +513,10 @@ def plot_spectra(out: dict, tables: dict, path: Path) -> list[Path]:
         a.set_xlabel("frequency [Hz]")
         a.set_ylabel(f"power spectral density [{unit}]")
         a.grid(alpha=0.3, which="both")
-        a.legend(fontsize=7)
+        if lines:
+            a.legend(fontsize=7)
+        else:
+            a.text(0.5, 0.5, "too few samples for a spectrum", transform=a.transAxes, ha="center")
     fig.suptitle(f"{tables['cfg'].name}: spectra (Welch, scipy.signal), t = {out['average_from_s']:g}-"
                  f"{out['average_to_s']:g} s")
     fig.tight_layout()
