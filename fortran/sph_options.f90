@@ -119,11 +119,12 @@ contains
     if (.not. (opt%sps_blend >= 0.0_wp .and. opt%sps_blend <= 10.0_wp)) then
       call fail_real('sps_blend', opt%sps_blend, 'must lie in [0, 10]'); return
     end if
-    if (.not. (opt%drag_cd >= 0.0_wp .and. opt%drag_cd <= 100.0_wp)) then
-      call fail_real('drag_cd', opt%drag_cd, 'must lie in [0, 100]'); return
+    ! the ranges the Python configuration allows (config.py; tests/test_config_errors.py checks both)
+    if (.not. (opt%drag_cd >= 0.0_wp .and. opt%drag_cd <= 10.0_wp)) then
+      call fail_real('drag_cd', opt%drag_cd, 'must lie in [0, 10]'); return
     end if
-    if (.not. (opt%wall_drag_cd >= 0.0_wp .and. opt%wall_drag_cd <= 100.0_wp)) then
-      call fail_real('wall_drag_cd', opt%wall_drag_cd, 'must lie in [0, 100]'); return
+    if (.not. (opt%wall_drag_cd >= 0.0_wp .and. opt%wall_drag_cd <= 10.0_wp)) then
+      call fail_real('wall_drag_cd', opt%wall_drag_cd, 'must lie in [0, 10]'); return
     end if
     if (opt%wall_drag_cd > 0.0_wp .and. .not. (opt%wall_drag_thickness > 0.0_wp)) then
       call fail_real('wall_drag_thickness', opt%wall_drag_thickness, 'must be > 0 when wall_drag_cd > 0'); return
@@ -203,8 +204,8 @@ contains
     if (opt%variable_dt /= 0 .and. opt%variable_dt /= 1) then
       call fail_int('variable_dt', opt%variable_dt, 'must be 0 or 1'); return
     end if
-    if (.not. (opt%cfl > 0.0_wp .and. opt%cfl <= 1.0_wp)) then
-      call fail_real('cfl', opt%cfl, 'must lie in (0, 1]'); return
+    if (.not. (opt%cfl > 0.0_wp .and. opt%cfl <= 0.5_wp)) then
+      call fail_real('cfl', opt%cfl, 'must lie in (0, 0.5]'); return
     end if
     if (.not. (opt%dt_min >= 0.0_wp .and. opt%dt_min < opt%dt)) then
       call fail_real('dt_min', opt%dt_min, 'must lie in [0, dt)'); return
