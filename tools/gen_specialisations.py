@@ -6,8 +6,11 @@ For each family of the table: OUTDIR/<parent>_specialised.f90, a submodule of th
 module holding one routine per combination of the family's axes (its body file inlined, with
 the `include` lines of the body expanded, and the axis values declared as compile-time
 constants) and the dispatcher, an if-chain over the run-time values whose last branch runs the
-family's on_missing statement. Run by meson (custom_target), which passes every body as an
-input so that an edit to one regenerates the sources and recompiles them.
+family's on_missing statement. A family's optional direct_reads rule (when = "axis = value")
+rewrites the body for the matching routines: the loop between the @slots-gather markers is
+dropped and each slot read n_<field>(k) becomes a read of the packed record (see the rates
+family). Run by meson (custom_target), which passes every body as an input so that an edit to
+one regenerates the sources and recompiles them.
 """
 from __future__ import annotations
 
