@@ -139,11 +139,20 @@ contains
     integer, intent(out) :: ierr
     integer :: i, d2
     d2 = 2 * p%dim
-    ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair, and the
-    ! record of what a neighbour's pair terms read (sph_particles: pair_fields)
+    ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair, and in 3D
+    ! the record of what a neighbour's pair terms read (sph_particles: pair_fields; the 2D routines
+    ! read the arrays themselves: direct_reads in specialisations.toml)
     !$omp parallel do default(none) shared(p, d2) private(i)
     do i = 1, p%n
       p%rwork(2 * p%n + i) = p%mass(i) / p%rho(i)
+    end do
+    !$omp end parallel do
+    if (p%dim /= 3) then
+      call rates_dispatch(p, g, ker, prm, ierr)
+      return
+    end if
+    !$omp parallel do default(none) shared(p, d2) private(i)
+    do i = 1, p%n
       p%pair_fields(1:p%dim, i) = p%vel(:, i)
       p%pair_fields(p%dim + 1:d2, i) = p%vel_visc(:, i)
       p%pair_fields(d2 + pf_mass, i) = p%mass(i)

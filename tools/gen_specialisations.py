@@ -8,7 +8,7 @@ the `include` lines of the body expanded, and the axis values declared as compil
 constants) and the dispatcher, an if-chain over the run-time values whose last branch runs the
 family's on_missing statement. A family's optional direct_reads rule (when = "axis = value")
 rewrites the body for the matching routines: the loop between the @slots-gather markers is
-dropped and each slot read n_<field>(k) becomes a read of the packed record (see the rates
+dropped and each slot read n_<field>(k) becomes the rule's expression for it (see the rates
 family). Run by meson (custom_target), which passes every body as an input so that an edit to
 one regenerates the sources and recompiles them.
 """
@@ -74,7 +74,7 @@ def family_source(name: str, fam: dict, axes: dict, src_dir: Path) -> str:
 
 def direct_reads(body: list[str], rule: dict) -> list[str]:
     """The body with its gather loop (between the @slots-gather markers) dropped and every read of a
-    slot field replaced by a read of the packed record (the table's direct_reads rule)."""
+    slot field replaced by the rule's expression for it ({k}: the slot index)."""
     out, skipping = [], False
     slot_names = "|".join(list(rule["fields"]) + list(rule["vectors"]))
     for line in body:
@@ -86,10 +86,10 @@ def direct_reads(body: list[str], rule: dict) -> list[str]:
         # the padding's slot assignments have nothing left to set
         if re.match(rf"\s*({slot_names})\(k(, :)?\) = ", line):
             continue
-        for name, offset in rule["fields"].items():
-            line = re.sub(rf"\b{name}\((k0 \+ l|k)\)", lambda m, o=offset: f"pf({o}, jl({m.group(1)}))", line)
-        for name, offset in rule["vectors"].items():
-            line = re.sub(rf"\b{name}\((k0 \+ l|k), a\)", lambda m, o=offset: f"pf({o}, jl({m.group(1)}))", line)
+        for name, template in rule["fields"].items():
+            line = re.sub(rf"\b{name}\((k0 \+ l|k)\)", lambda m, t=template: t.replace("{k}", m.group(1)), line)
+        for name, template in rule["vectors"].items():
+            line = re.sub(rf"\b{name}\((k0 \+ l|k), a\)", lambda m, t=template: t.replace("{k}", m.group(1)), line)
         out.append(line)
     return out
 
