@@ -142,7 +142,7 @@ contains
     ! the particle volumes m/rho once per evaluation (rwork(2n+1:3n)), not once per pair, and in 3D
     ! the record of what a neighbour's pair terms read (sph_particles: pair_fields; the 2D routines
     ! read the arrays themselves: direct_reads in specialisations.toml)
-    !$omp parallel do default(none) shared(p, d2) private(i)
+    !$omp parallel do default(none) shared(p) private(i)
     do i = 1, p%n
       p%rwork(2 * p%n + i) = p%mass(i) / p%rho(i)
     end do

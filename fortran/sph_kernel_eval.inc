@@ -14,7 +14,7 @@ case default
   ! pair loops stay branch-free and vectorise (the outer piece's 1/q is not used where q <= 1,
   ! q = 0 included; max() keeps its value finite)
   kq_t = 2.0_wp - q
-  kq_t3 = 0.25_wp * ker%a_w * kq_t * kq_t * kq_t
-  w = merge(ker%a_w * (1.0_wp - 1.5_wp * q * q + 0.75_wp * q * q * q), kq_t3, q <= 1.0_wp)
+  w = merge(ker%a_w * (1.0_wp - 1.5_wp * q * q + 0.75_wp * q * q * q), 0.25_wp * ker%a_w * kq_t * kq_t * kq_t, &
+            q <= 1.0_wp)
   f = merge(ker%a_f * (-3.0_wp + 2.25_wp * q), -0.75_wp * ker%a_f * kq_t * kq_t / max(q, 1.0_wp), q <= 1.0_wp)
 end select
