@@ -14,7 +14,7 @@ fortranobject_c = incdir_f2py / 'fortranobject.c'
 
 # The core, in dependency order. Include files (*.inc) hold the specialised loop bodies.
 core_names = [
-  'sph_kinds.f90', 'sph_timers.f90', 'sph_options.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
+  'sph_kinds.f90', 'sph_timers.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
   'sph_neighbours.f90', 'sph_shifting.f90', 'sph_boundaries.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_mls_filter.f90',
   'sph_timestep.f90', 'sph_integrators.f90', 'sph_turbulence.f90', 'sph_roughness.f90',
   'sph_density_relaxation.f90', 'sph_pressure_split.f90', 'sph_probes.f90',
@@ -25,22 +25,27 @@ foreach n : core_names
   core_src += files('fortran' / n)
 endforeach
 
-# The specialised loop routines (dimension x kernel x pair physics), generated from the axes in
-# fortran/specialisations.toml and the loop bodies: one submodule per parent module. The bodies
-# are inputs, so editing one regenerates and recompiles its routines.
+# The generated sources, one build step (tools/gen_core.py): the options module (options_t, the
+# choice codes and every option's range check) from the option table that Python reads too, and
+# the specialised loop routines (dimension x kernel x pair physics) from the axes in
+# fortran/specialisations.toml and the loop bodies, one submodule per parent module. The tables
+# and bodies are inputs, so editing one regenerates and recompiles what follows from it.
+option_table = files('python/sphysics_rough/core_options.toml')
 loop_bodies = files(
   'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
   'fortran/sph_list_build_body.inc', 'fortran/sph_kernel_shape_body.inc', 'fortran/sph_kernel_eval.inc',
   'fortran/sph_neighbour_loop_begin.inc', 'fortran/sph_neighbour_loop_end.inc', 'fortran/sph_pair_walk.inc',
   'fortran/sph_density_relax_body.inc', 'fortran/sph_mls_body.inc')
-specialised_src = custom_target('specialisations',
-  input: [files('fortran/specialisations.toml')] + loop_bodies,
-  output: ['sph_forces_specialised.f90', 'sph_boundaries_specialised.f90', 'sph_density_filter_specialised.f90',
+generated_src = custom_target('core_generated',
+  input: [option_table, files('fortran/sph_options_relations.inc', 'fortran/specialisations.toml')] + loop_bodies,
+  output: ['sph_options.f90',
+           'sph_forces_specialised.f90', 'sph_boundaries_specialised.f90', 'sph_density_filter_specialised.f90',
            'sph_neighbours_specialised.f90', 'sph_kernels_specialised.f90', 'sph_density_relaxation_specialised.f90',
            'sph_mls_filter_specialised.f90'],
-  depend_files: files('tools/gen_specialisations.py'),
-  command: [py, files('tools/gen_specialisations.py'), '@INPUT0@', '@OUTDIR@', '@OUTPUT@'])
-core_src += specialised_src
+  depend_files: files('tools/gen_core.py', 'tools/gen_options.py', 'tools/gen_specialisations.py'),
+  command: [py, files('tools/gen_core.py'), '@INPUT0@', '@INPUT1@', '@INPUT2@', '@OUTDIR@', '@OUTPUT@'])
+options_src = generated_src[0]
+core_src += generated_src
 
 fortran_flags = ['-fno-fast-math']
 # the pair pass writes a dozen component-major scratch columns whose distance the compiler knows
@@ -58,10 +63,10 @@ core_lib = static_library('sphcore', core_src,
   pic: true)
 
 # f90wrap wraps only the facade and the types it exposes.
-wrapped_names = ['sph_options.f90', 'sph_particles.f90', 'sph_solver.f90', 'sph_api.f90']
-wrapped_src = []
-shim_names = []
-shim_install = []
+wrapped_names = ['sph_particles.f90', 'sph_solver.f90', 'sph_api.f90']
+wrapped_src = [options_src]
+shim_names = ['f90wrap_sph_options.f90']
+shim_install = [false]
 foreach n : wrapped_names
   wrapped_src += files('fortran' / n)
   shim_names += 'f90wrap_' + n
@@ -137,6 +142,8 @@ py.install_sources(
   'python/sphysics_rough/resources.py',
   'python/sphysics_rough/errors.py',
   'python/sphysics_rough/command.py',
+  'python/sphysics_rough/core_schema.py',
+  'python/sphysics_rough/core_options.toml',
   subdir: 'sphysics_rough')
 
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')

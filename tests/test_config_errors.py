@@ -63,23 +63,3 @@ def test_periodic_reach_too_short():
     cfg = load_case("poiseuille")
     with pytest.raises(ValueError, match="geometry.length"):
         cfg.with_overrides({"geometry.length": 0.02})
-
-
-@pytest.mark.parametrize("path, core_name", [("time.cfl", "cfl"), ("bed.drag_cd", "drag_cd"),
-                                             ("bed.wall_drag_cd", "wall_drag_cd")])
-def test_core_and_config_allow_the_same_range(path, core_name):
-    """The core's own check of an option and the configuration's range agree: the configuration's
-    upper bound passes the core, and just above it the core refuses the value too."""
-    import dataclasses
-    import math
-
-    from sphysics_rough.errors import ConfigError
-    section, key = path.split(".")
-    cls = type(getattr(load_case("condition8", quick=True), section))
-    hi = next(f for f in dataclasses.fields(cls) if f.name == key).metadata["hi"]
-    assert math.isfinite(hi)
-    cfg = load_case("condition8", quick=True)
-    extra = {"wall_drag_thickness": 0.01}       # (the wall drag needs its layer)
-    sr.Simulation(cfg, threads=1, core_options={core_name: hi, **extra})   # accepted at the bound
-    with pytest.raises(ConfigError, match=core_name):
-        sr.Simulation(cfg, threads=1, core_options={core_name: hi * 1.01, **extra})

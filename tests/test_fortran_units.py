@@ -11,7 +11,6 @@ from pathlib import Path
 import pytest
 
 REPO = Path(__file__).resolve().parents[1]
-CORE = ["sph_kinds.f90", "sph_options.f90", "sph_kernels.f90"]
 
 
 def _build_dir() -> Path | None:
@@ -37,11 +36,14 @@ def test_fortran_units_through_meson():
 
 @pytest.mark.skipif(shutil.which("gfortran") is None, reason="gfortran is not installed")
 def test_kernel_normalisation_compiled_directly(tmp_path):
-    # the kernels' specialised routines are generated, as in the meson build
-    subprocess.run([sys.executable, str(REPO / "tools" / "gen_specialisations.py"),
-                    str(REPO / "fortran" / "specialisations.toml"), str(tmp_path)], check=True)
-    sources = ([str(REPO / "fortran" / s) for s in CORE] + [str(tmp_path / "sph_kernels_specialised.f90")]
-               + [str(REPO / "ftest" / "test_kernels.f90")])
+    # the options module and the kernels' specialised routines are generated, as in the meson build
+    subprocess.run([sys.executable, str(REPO / "tools" / "gen_core.py"),
+                    str(REPO / "python" / "sphysics_rough" / "core_options.toml"),
+                    str(REPO / "fortran" / "sph_options_relations.inc"),
+                    str(REPO / "fortran" / "specialisations.toml"), str(tmp_path), "sph_options.f90"], check=True)
+    sources = ([str(REPO / "fortran" / "sph_kinds.f90"), str(tmp_path / "sph_options.f90"),
+                str(REPO / "fortran" / "sph_kernels.f90"), str(tmp_path / "sph_kernels_specialised.f90"),
+                str(REPO / "ftest" / "test_kernels.f90")])
     exe = tmp_path / "test_kernels"
     subprocess.run(["gfortran", "-std=f2008", "-O2", "-fopenmp", "-J", str(tmp_path), "-I",
                     str(REPO / "fortran"), *sources, "-o", str(exe)], check=True, cwd=tmp_path)

@@ -1,6 +1,6 @@
 """Writes the specialised loop routines of the core from fortran/specialisations.toml.
 
-usage: gen_specialisations.py TABLE OUTDIR OUTPUT [OUTPUT ...]
+usage: gen_specialisations.py TABLE OUTDIR OUTPUT [OUTPUT ...] [--options OPTION_TABLE]
 
 For each family of the table: OUTDIR/<parent>_specialised.f90, a submodule of the parent
 module holding one routine per combination of the family's axes (its body file inlined, with
@@ -110,16 +110,34 @@ def _wrap(line: str, width: int = 130) -> str:
     return "\n".join(parts)
 
 
+def resolve_axes(axes: dict, options_table: Path | None) -> dict:
+    """The axes with those declared by a core option (option = "kernel") given that option's
+    choices: values are its Fortran constants (<prefix>_<choice>), names the choice names. So a
+    new kernel is one choice in the option table, not a second list here."""
+    out = {}
+    for name, axis in axes.items():
+        if "option" in axis:
+            if options_table is None:
+                sys.exit(f"gen_specialisations: axis {name} is declared by option {axis['option']!r}: pass --options")
+            options = {o["name"]: o for o in tomllib.loads(options_table.read_text(encoding="utf-8"))["option"]}
+            opt = options[axis["option"]]
+            axis = {"values": [f"{opt['prefix']}_{c}" for c in opt["choices"]], "names": list(opt["choices"])}
+        out[name] = axis
+    return out
+
+
 def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0] if __doc__ else None)
     ap.add_argument("table", type=Path, help="the specialisation table (fortran/specialisations.toml)")
     ap.add_argument("outdir", type=Path, help="folder for the generated *_specialised.f90 files")
     ap.add_argument("outputs", nargs="*", help="the file names meson expects (checked against the table)")
+    ap.add_argument("--options", type=Path, default=None,
+                    help="the option table (python/sphysics_rough/core_options.toml) for axes declared by an option")
     args = ap.parse_args()
     table_path, outdir, outputs = args.table, args.outdir, args.outputs
     table = tomllib.loads(table_path.read_text(encoding="utf-8"))
-    axes, families = table["axes"], table["family"]
+    axes, families = resolve_axes(table["axes"], args.options), table["family"]
     written = set()
     for name, fam in families.items():
         target = outdir / f"{fam['parent']}_specialised.f90"

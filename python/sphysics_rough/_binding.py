@@ -10,12 +10,13 @@ from __future__ import annotations
 import numpy as np
 
 from . import core as _core
-from . import errors
+from . import core_schema, errors
 from .errors import ConfigError, SimulationError  # noqa: F401  (re-exported)
 
-KERNEL_CODES = {"cubic": 1, "wendland": 2}
-VISCOSITY_CODES = {"artificial": 1, "laminar": 2, "sps": 3, "sps_modified": 4}
-INTEGRATOR_CODES = {"predictor_corrector": 1, "symplectic": 2, "verlet": 3}
+# the codes of the core's choices, from the option table that generates sph_options
+KERNEL_CODES = core_schema.codes("kernel")
+VISCOSITY_CODES = core_schema.codes("viscosity")
+INTEGRATOR_CODES = core_schema.codes("integrator")
 N_DIAGNOSTICS = 12
 DIAGNOSTIC_NAMES = ("mass", "kinetic_energy", "potential_energy", "momentum_x", "momentum_y",
                     "momentum_z", "max_speed", "rho_min", "rho_max", "n_fluid", "boundary_mass",

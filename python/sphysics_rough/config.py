@@ -24,6 +24,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
+from . import core_schema
 from .errors import ConfigError
 
 GRAVITY = 9.81
@@ -34,9 +35,10 @@ VERLET_SYNC_MAX_CFL = 0.25
 #: c0 must be at least this multiple of the largest initial speed of a rough channel (Mach <= 0.1)
 MACH_FACTOR = 10.0
 
-KERNELS = ("cubic", "wendland")
-VISCOSITIES = ("artificial", "laminar", "sps", "sps_modified")
-INTEGRATORS = ("predictor_corrector", "symplectic", "verlet")
+# the choices that are core options come from the option table (core_options.toml)
+KERNELS = tuple(core_schema.codes("kernel"))
+VISCOSITIES = tuple(core_schema.codes("viscosity"))
+INTEGRATORS = tuple(core_schema.codes("integrator"))
 PROFILES = ("default", "sphysics-2.2")
 GEOMETRIES = ("box_tank", "dambreak", "periodic_channel", "rough_channel")
 BEDS = ("flat", "drag", "spheres", "spheres+drag")
@@ -50,6 +52,16 @@ def _field(default, *, lo=None, hi=None, lo_open=False, hi_open=False, choices=N
     if isinstance(default, list):
         return field(default_factory=lambda d=default: list(d), metadata=meta)
     return field(default=default, metadata=meta)
+
+
+def _core_field(path: str, default, doc: str | None = None):
+    """A case parameter that is a core option: its range or choices and its doc line come from
+    the option table (core_options.toml), so that the configuration and the core allow the same
+    values; ``default`` is the case's default."""
+    meta = core_schema.config_meta(path)
+    if doc is not None:
+        meta["doc"] = doc
+    return _field(default, **meta)
 
 
 def _rule(meta) -> str:
@@ -138,7 +150,7 @@ class GeometryConfig(_Section):
 
     _section = "geometry"
     type: str = _field("dambreak", choices=GEOMETRIES, doc="generator")
-    dx: float = _field(0.03, lo=1e-5, hi=1.0, lo_open=False, doc="particle spacing [m]")
+    dx: float = _core_field("geometry.dx", 0.03)
     lattice: str = _field("sc", choices=LATTICES, doc="sc: simple cubic; bcc: body-centred (as upstream Case1)")
     boundary_layers: int = _field(3, lo=1, hi=10, doc="layers of dynamic boundary particles")
     length: float = _field(4.0, lo=0.0, hi=1e3, lo_open=True, doc="tank or reach length along x [m]")
@@ -158,38 +170,30 @@ class PhysicsConfig(_Section):
     """Kernel, equation of state, viscosity and body force."""
 
     _section = "physics"
-    kernel: str = _field("wendland", choices=KERNELS)
+    kernel: str = _core_field("physics.kernel", "wendland")
     # below 0.7 a 2D lattice has 4 neighbours and the kernel gradient sum is off by > 3 % (docs/stability.md)
     h_coefficient: float = _field(0.92, lo=0.7, hi=1.5, doc="h = coefficient * sqrt(dim) * dx (upstream)")
-    viscosity: str = _field("artificial", choices=VISCOSITIES)
-    alpha: float = _field(0.3, lo=0.0, hi=10.0, doc="artificial viscosity coefficient")
-    nu0: float = _field(1.0e-6, lo=0.0, hi=1.0, doc="kinematic viscosity [m2/s]")
-    rho0: float = _field(1000.0, lo=1.0, hi=1e5, doc="reference density [kg/m3]")
+    viscosity: str = _core_field("physics.viscosity", "artificial")
+    alpha: float = _core_field("physics.alpha", 0.3)
+    nu0: float = _core_field("physics.nu0", 1.0e-6)
+    rho0: float = _core_field("physics.rho0", 1000.0)
     sound_speed_coefficient: float = _field(10.0, lo=2.0, hi=500.0,
                                             doc="c0 = coefficient * sqrt(g * h_swl)")
     c0: float = _field(0.0, lo=0.0, hi=1e5, doc="speed of sound [m/s]; 0: from the coefficient")
     h_swl: float = _field(0.0, lo=0.0, hi=1e3, doc="depth for c0 [m]; 0: the fill depth")
     gravity: list = _field([0.0, -GRAVITY], lo=-1e3, hi=1e3, doc="body force per unit mass [m/s2]")
     slope: float = _field(0.0, lo=0.0, hi=0.5, doc="bed slope S: gravity tilted by atan(S) along +x")
-    xsph_eps: float = _field(0.5, lo=0.0, hi=1.0)
-    density_diffusion: float = _field(0.0, lo=0.0, hi=1.0, doc="delta-SPH coefficient (0: off; 0.1 usual)")
-    shifting: float = _field(0.0, lo=0.0, hi=10.0, doc="particle shifting coefficient A, D = A h u_max dt "
-                             "(0: off; about 2 as in Skillen et al. 2013)")
-    density_relaxation: float = _field(0.0, lo=0.0, hi=1e3, doc="time scale [s] of the relaxation of the "
-                                       "density towards the particle spacing where the kernel support is full "
-                                       "(0: off; sph_density_relaxation, docs/pressure.md)")
-    pressure_gradient: str = _field("symmetric", choices=("symmetric", "corrected_difference"),
-                                    doc="pressure term: symmetric (conservative, upstream) or the pair "
-                                    "difference with kernel-gradient correction (exact for a hydrostatic field)")
-    pressure_split: bool = _field(False, doc="pair loop sees the pressure minus the hydrostatic one "
-                                  "below the still surface (removes the disorder shear; sph_pressure_split)")
-    sps_form: str = _field("stress", choices=("stress", "eddy_viscosity"),
-                           doc="SPS momentum term: stress (divergence of the SPS stress, upstream) or "
-                           "eddy_viscosity (nu0 + nu_t in the Lo & Shao pair term; docs/turbulence.md)")
-    sps_cs: float = _field(0.12, lo=0.0, hi=1.0, doc="Smagorinsky constant C_s")
-    sps_ci: float = _field(0.0066, lo=0.0, hi=1.0, doc="isotropic SPS constant C_I")
-    sps_blend: float = _field(1.0, lo=0.0, hi=10.0, doc="modified SPS: factor f on the mixing length")
-    sps_wake: float = _field(0.2, lo=0.0, hi=1.0, doc="modified SPS: Coles wake strength in l_m")
+    xsph_eps: float = _core_field("physics.xsph_eps", 0.5)
+    density_diffusion: float = _core_field("physics.density_diffusion", 0.0)
+    shifting: float = _core_field("physics.shifting", 0.0)
+    density_relaxation: float = _core_field("physics.density_relaxation", 0.0)
+    pressure_gradient: str = _core_field("physics.pressure_gradient", "symmetric")
+    pressure_split: bool = _core_field("physics.pressure_split", False)
+    sps_form: str = _core_field("physics.sps_form", "stress")
+    sps_cs: float = _core_field("physics.sps_cs", 0.12)
+    sps_ci: float = _core_field("physics.sps_ci", 0.0066)
+    sps_blend: float = _core_field("physics.sps_blend", 1.0)
+    sps_wake: float = _core_field("physics.sps_wake", 0.2)
     sps_side_walls: bool = _field(True, doc="modified SPS in 3D: the mixing length is at most kappa x the distance "
                                             "to the nearer side wall (docs/three-d.md)")
     tensile_correction: bool = _field(False, doc="Monaghan (2000) tensile correction, W(dx); the sphysics-2.2 "
@@ -203,23 +207,22 @@ class TimeConfig(_Section):
     """Time stepping, output cadence and filters."""
 
     _section = "time"
-    integrator: str = _field("predictor_corrector", choices=INTEGRATORS)
-    dt: float = _field(1.0e-4, lo=0.0, hi=1.0, lo_open=True, hi_open=True, doc="fixed or first step [s]")
-    variable_dt: bool = _field(False)
+    integrator: str = _core_field("time.integrator", "predictor_corrector")
+    dt: float = _core_field("time.dt", 1.0e-4)
+    variable_dt: bool = _core_field("time.variable_dt", False)
     # CFL 1 blows up a rough channel within a second; 0.5 holds (docs/stability.md)
-    cfl: float = _field(0.2, lo=0.0, hi=0.5, lo_open=True)
+    cfl: float = _core_field("time.cfl", 0.2)
     end_time: float = _field(1.0, lo=0.0, hi=1e6, lo_open=True, doc="simulated time [s]")
     output_every: float = _field(0.05, lo=0.0, hi=1e6, lo_open=True, doc="snapshot interval [s]")
-    shepard_every: int = _field(0, lo=0, hi=100000, doc="Shepard filter every N steps (0: off)")
-    boundary_update_interval: int = _field(1, lo=1, hi=1000)
-    boundary_density_clip: bool = _field(True)
-    wall_no_slip: bool = _field(True, doc="viscous terms see a no-slip ghost wall velocity (Adami 2012)")
-    rho_min_ratio: float = _field(0.8, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
-    rho_max_ratio: float = _field(1.25, lo=1.0, hi=10.0, lo_open=True, hi_open=True)
-    mls_every: int = _field(0, lo=0, hi=100000, doc="MLS density filter every N steps (0: off)")
-    verlet_euler_every: int = _field(40, lo=1, hi=100000, doc="Verlet: an Euler step every N steps")
-    verlet_sync: bool = _field(False, doc="Verlet: the shift, density relaxation and density filter act on both "
-                                          "leap-frog histories (false: on the newer only, as upstream)")
+    shepard_every: int = _core_field("time.shepard_every", 0)
+    boundary_update_interval: int = _core_field("time.boundary_update_interval", 1)
+    boundary_density_clip: bool = _core_field("time.boundary_density_clip", True)
+    wall_no_slip: bool = _core_field("time.wall_no_slip", True)
+    rho_min_ratio: float = _core_field("time.rho_min_ratio", 0.8)
+    rho_max_ratio: float = _core_field("time.rho_max_ratio", 1.25)
+    mls_every: int = _core_field("time.mls_every", 0)
+    verlet_euler_every: int = _core_field("time.verlet_euler_every", 40)
+    verlet_sync: bool = _core_field("time.verlet_sync", False)
     checkpoint_every: float = _field(300.0, lo=0.0, hi=1e6, doc="wall seconds between checkpoints "
                                      "of a run with an output folder (0: at every output)")
 
@@ -235,11 +238,10 @@ class BedConfig(_Section):
     sphere_diameter: float = _field(0.025, lo=1e-4, hi=1.0, doc="D [m]")
     layers: int = _field(2, lo=2, hi=2, doc="sphere layers (the flume has 2)")
     datum_below_crest: float = _field(0.25, lo=0.0, hi=1.0, doc="zero datum below the crest, in D")
-    drag_cd: float = _field(0.76, lo=0.0, hi=10.0, doc="C_D (0.76: bed-mounted sphere, Schmeeckle 2007)")
+    drag_cd: float = _core_field("bed.drag_cd", 0.76)
     drag_fraction: float = _field(1.0, lo=0.0, hi=1.0, doc="share of the packing's frontal area in the drag")
-    wall_drag_cd: float = _field(0.0, lo=0.0, hi=10.0, doc="side-wall drag coefficient (0: smooth glass)")
-    wall_drag_thickness: float = _field(0.0, lo=0.0, hi=0.1,
-                                        doc="side-wall drag layer thickness [m] (0: one particle spacing, geometry.dx)")
+    wall_drag_cd: float = _core_field("bed.wall_drag_cd", 0.0)
+    wall_drag_thickness: float = _core_field("bed.wall_drag_thickness", 0.0)
 
 
 @dataclass
@@ -322,6 +324,9 @@ class CaseConfig:
     bed: BedConfig = field(default_factory=BedConfig)
     flow: FlowConfig = field(default_factory=FlowConfig)
     probes: ProbesConfig = field(default_factory=ProbesConfig)
+    #: core option values set after the profile (e.g. an upstream case's exact h, sphysics_rough.legacy);
+    #: names and ranges from the option table (core_options.toml); stored in every run's case.toml
+    core: dict = field(default_factory=dict)
     quick: dict = field(default_factory=dict)
     presets: dict = field(default_factory=dict)
 
@@ -371,6 +376,12 @@ class CaseConfig:
         gmag = math.sqrt(sum(c * c for c in self.gravity_vector))
         return self.physics.sound_speed_coefficient * math.sqrt(max(gmag, 1e-12) * self.h_swl)
 
+    def core_options(self, particles=None) -> dict[str, Any]:
+        """Every core option's value for this case (derived values, the numerics profile and the
+        [core] overrides included), checked against the option table; ``particles``: the case's
+        ParticleSet (generated when not given), which fixes the domain and the periodic axes."""
+        return core_schema.resolve(self, particles)
+
     # -- validation -----------------------------------------------------------------------
     def validate(self) -> None:
         if isinstance(self.dim, bool) or not isinstance(self.dim, int) or self.dim not in (2, 3):
@@ -384,6 +395,7 @@ class CaseConfig:
         for section in (self.geometry, self.physics, self.time, self.bed, self.flow, self.probes):
             section.validate_fields()
         self.probes.validate_probes(self.dim)
+        core_schema.check_overrides(self.core)
         g, ph, t = self.geometry, self.physics, self.time
         if t.integrator == "verlet" and t.verlet_sync and t.cfl > VERLET_SYNC_MAX_CFL:
             raise ConfigError(f"time.cfl = {t.cfl!r} is out of range for the synchronised Verlet step "
@@ -485,7 +497,7 @@ class CaseConfig:
     def from_dict(cls, data: dict[str, Any]) -> "CaseConfig":
         data = copy.deepcopy(data)
         top = {"name", "description", "dim", "geometry", "physics", "time", "bed", "flow", "quick", "presets",
-               "probes"}
+               "probes", "core"}
         unknown = sorted(set(data) - top)
         if unknown:
             raise ConfigError(f"unknown top-level parameter(s) {', '.join(unknown)}: valid are {', '.join(sorted(top))}")
@@ -505,6 +517,7 @@ class CaseConfig:
             bed=BedConfig.from_dict(data.get("bed", {}), "bed"),
             flow=FlowConfig.from_dict(data.get("flow", {}), "flow"),
             probes=ProbesConfig.from_dict(data.get("probes", {}), "probes"),
+            core=data.get("core", {}),
             quick=data.get("quick", {}),
             presets=data.get("presets", {}),
         )
@@ -563,7 +576,7 @@ class CaseConfig:
                 if p not in target or not isinstance(target[p], dict):
                     raise ConfigError(f"unknown parameter {key!r}")
                 target = target[p]
-            if parts[-1] not in target:
+            if parts[-1] not in target and parts[:-1] != ["core"]:   # (a [core] override may be new)
                 raise ConfigError(f"unknown parameter {key!r}")
             target[parts[-1]] = value
         return CaseConfig.from_dict(data)
@@ -600,6 +613,10 @@ class CaseConfig:
         if self.probes.defined:
             lines.append("\n[probes]")
             for k, v in dataclasses.asdict(self.probes).items():
+                lines.append(f"{k} = {_toml_value(v)}")
+        if self.core:
+            lines.append("\n[core]")
+            for k, v in self.core.items():
                 lines.append(f"{k} = {_toml_value(v)}")
         return "\n".join(lines) + "\n"
 

@@ -3,8 +3,9 @@
 ``physics.profile = "default"`` keeps this project's corrected numerics. ``"sphysics-2.2"``
 reproduces upstream SPHysics 2D v2.2 where the quirk table of the algorithm notes
 (section 18, docs/upstream-differences.md) says "mimic". Each entry maps a core option
-(fortran/sph_options.f90) to a value or to a function of the case configuration; the quirk
-number is given with each. The pair loop is the same for every profile: these are flags
+(core_options.toml) to a value or to a function of the case configuration; the quirk
+number is given with each (sphysics_rough.core_schema.resolve applies them after the case's own
+values and before its [core] overrides). The pair loop is the same for every profile: these are flags
 read once per run (sph_forces specialises on dimension, kernel and viscosity only).
 """
 from __future__ import annotations
@@ -14,7 +15,7 @@ from typing import Any, Callable
 
 from .config import CaseConfig
 
-__all__ = ["PROFILES", "profile_options", "apply_profile"]
+__all__ = ["PROFILES", "profile_options"]
 
 Value = Any | Callable[[CaseConfig], Any]
 
@@ -57,13 +58,3 @@ def profile_options(cfg: CaseConfig) -> dict[str, Any]:
     if name not in PROFILES:
         raise ValueError(f"physics.profile = {name!r} is not allowed: must be one of {', '.join(PROFILES)}")
     return {k: (v(cfg) if callable(v) else v) for k, v in PROFILES[name].items()}
-
-
-def apply_profile(options, cfg: CaseConfig, overrides: dict | None = None) -> None:
-    """Sets the profile's values, then ``overrides``, on a core options_t."""
-    values = profile_options(cfg)
-    values.update(overrides or {})
-    for key, value in values.items():
-        if not hasattr(options, key):
-            raise ValueError(f"core option {key!r} does not exist (profile {cfg.physics.profile!r})")
-        setattr(options, key, value)

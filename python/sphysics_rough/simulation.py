@@ -2,6 +2,7 @@
 Fortran core and advances it, writing HDF5 snapshots and diagnostics as it goes."""
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 import time as _time
@@ -10,9 +11,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import checkpoint, geometry, io, resources
-from ._binding import (INTEGRATOR_CODES, KERNEL_CODES, VISCOSITY_CODES, CoreSolver, SimulationError,
-                       set_num_threads)
+from . import checkpoint, core_schema, geometry, io, resources
+from ._binding import CoreSolver, SimulationError, set_num_threads
 from .config import CaseConfig
 from .probes import ProbeRecorder
 
@@ -30,8 +30,9 @@ class Simulation:
                  particles: geometry.ParticleSet | None = None, core_options: dict | None = None) -> None:
         """``core_options``: core option values set last (after the profile), e.g. the exact
         h of an upstream case (sphysics_rough.legacy)."""
+        if core_options:   # kept in the configuration, so that the run's case.toml is the whole truth
+            config = dataclasses.replace(config, core={**config.core, **core_options})
         config.validate()
-        self._core_options = dict(core_options or {})
         self.config = config
         if threads is not None:
             set_num_threads(threads)
@@ -55,92 +56,23 @@ class Simulation:
 
     # -- set-up -------------------------------------------------------------------------
     def _load(self, ps: geometry.ParticleSet) -> None:
-        cfg, dim = self.config, self.config.dim
-        core = self._core
-        core.resize(dim, ps.n)
-        o = core.options
-        o.dim = dim
-        o.kernel = KERNEL_CODES[cfg.physics.kernel]
-        o.viscosity = VISCOSITY_CODES[cfg.physics.viscosity]
-        o.integrator = INTEGRATOR_CODES[cfg.time.integrator]
-        o.dx = cfg.geometry.dx
-        o.h = cfg.h
-        o.rho0 = cfg.physics.rho0
-        o.c0 = cfg.c0
-        o.alpha = cfg.physics.alpha
-        o.nu0 = cfg.physics.nu0
-        o.xsph_eps = cfg.physics.xsph_eps
-        o.density_diffusion = cfg.physics.density_diffusion
-        o.shifting = cfg.physics.shifting
-        o.pressure_split = int(cfg.physics.pressure_split)
-        o.pressure_gradient = {"symmetric": 0, "corrected_difference": 1}[cfg.physics.pressure_gradient]
-        o.pressure_split_level = cfg.surface
-        o.density_relax_time = cfg.physics.density_relaxation
-        o.sps_form = {"stress": 0, "eddy_viscosity": 1}[cfg.physics.sps_form]
-        o.gravity[:] = 0.0
-        o.gravity[:dim] = cfg.gravity_vector
-        o.periodic[:] = 0
-        o.periodic[:dim] = ps.periodic
-        o.symmetry_axis = int(ps.symmetry_axis)
-        o.domain_min[:] = 0.0
-        o.domain_max[:] = 0.0
-        o.domain_min[:dim] = ps.domain_min
-        o.domain_max[:dim] = ps.domain_max
-        o.dt = cfg.time.dt
-        o.variable_dt = int(cfg.time.variable_dt)
-        o.cfl = cfg.time.cfl
-        o.dt_min = min(1e-9, 0.5 * cfg.time.dt)
-        o.boundary_update_interval = cfg.time.boundary_update_interval
-        o.boundary_density_clip = int(cfg.time.boundary_density_clip)
-        o.wall_no_slip = int(cfg.time.wall_no_slip)
-        o.shepard_interval = cfg.time.shepard_every
-        o.rho_min_ratio = cfg.time.rho_min_ratio
-        o.rho_max_ratio = cfg.time.rho_max_ratio
-        self._load_turbulence_and_roughness(o)
-        o.mls_interval = cfg.time.mls_every
-        o.verlet_euler_every = cfg.time.verlet_euler_every
-        o.verlet_sync = int(cfg.time.verlet_sync)
-        if cfg.physics.tensile_correction:
-            o.tensile_dp_ratio = cfg.geometry.dx / cfg.h
-        from .profiles import apply_profile
-        apply_profile(o, cfg, self._core_options)
+        """The case's resolved core options (core_schema: from the case, its profile, its [core]
+        table), the drag layer's frontal-area profile and the particles, then the core's set-up."""
+        cfg, core = self.config, self._core
+        core.resize(cfg.dim, ps.n)
+        values = cfg.core_options(ps)
+        core_schema.apply(core.options, values)
+        if values["drag_cd"] > 0:
+            from .roughness import drag_profile
+            bed = cfg.bed
+            z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
+            core.set_drag_profile(z, af)
         core.view("pos")[...] = ps.pos.T
         core.view("vel")[...] = ps.vel.T
         core.view("rho")[...] = ps.rho
         core.view("mass")[...] = ps.mass
         core.view("kind")[...] = ps.kind
         core.setup()
-
-    def _load_turbulence_and_roughness(self, o) -> None:
-        """SPS constants (the modified SPS measures heights from the bed datum) and the drag
-        terms; none of it costs anything unless the case selects it."""
-        cfg = self.config
-        ph, bed = cfg.physics, cfg.bed
-        o.sps_cs = ph.sps_cs
-        o.sps_ci = ph.sps_ci
-        o.sps_dl = cfg.geometry.dx
-        o.sps_blend = ph.sps_blend
-        o.sps_wake = ph.sps_wake
-        o.sps_datum = cfg.datum
-        o.sps_depth = cfg.geometry.fill_depth
-        g = cfg.geometry
-        if cfg.dim == 3 and ph.sps_side_walls and g.type in ("periodic_channel", "rough_channel") and not g.periodic_y:
-            o.sps_wall_y_lo = 0.0                                   # the wall faces at y = 0 and y = width;
-            o.sps_wall_y_hi = 1e300 if g.symmetry_y else g.width    # a symmetry plane is no wall
-        o.drag_cd = 0.0
-        o.wall_drag_cd = 0.0
-        if cfg.geometry.type != "rough_channel":
-            return
-        if bed.type in ("drag", "spheres+drag") and bed.drag_cd > 0:
-            from .roughness import drag_profile
-            z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
-            self._core.set_drag_profile(z, af)
-            o.drag_cd = bed.drag_cd
-        if cfg.dim == 3 and bed.wall_drag_cd > 0:
-            o.wall_drag_cd = bed.wall_drag_cd
-            o.wall_drag_thickness = bed.wall_drag_thickness or cfg.geometry.dx   # 0: one particle spacing
-            o.wall_drag_y[0] = 0.0
-            o.wall_drag_y[1] = -1.0 if cfg.geometry.symmetry_y else cfg.geometry.width
 
     # -- state --------------------------------------------------------------------------
     @property
