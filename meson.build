@@ -143,6 +143,7 @@ py.install_sources(
   'python/sphysics_rough/errors.py',
   'python/sphysics_rough/command.py',
   'python/sphysics_rough/core_schema.py',
+  'python/sphysics_rough/probe_kinds.py',
   'python/sphysics_rough/core_options.toml',
   subdir: 'sphysics_rough')
 

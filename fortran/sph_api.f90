@@ -221,23 +221,27 @@ contains
     s%step = step
   end subroutine api_set_clock
 
-  !> Defines the virtual instruments (after api_setup): n_vel velocity probes (dim coordinates
-  !> each in vel_xyz), n_wave wave probes (dim-1 horizontal coordinates each in wave_xy),
-  !> sampled every `interval` s from t_start on; sampling volume diameter x height [m];
-  !> lowpass [Hz] (0: off) and the free-surface threshold of div r.
-  subroutine api_probes_setup(s, n_vel, vel_xyz, n_wave, wave_xy, interval, t_start, diameter, height, &
-                              lowpass, threshold, ierr, errmsg)
+  !> Defines the probes: n probes of the given kinds (sph_probes: 1 velocity, 2 wave,
+  !> 3 pressure), probe k's position in xyz(3*(k-1)+1 : 3*(k-1)+coords) (dim coordinates for a
+  !> point, dim-1 for a wave probe), sampled every `interval` s from t_start on; sampling volume
+  !> diameter x height [m]; lowpass [Hz] (0: off) and the free-surface threshold of div r.
+  !> n_cols: the values per sample row (api_probes_take).
+  subroutine api_probes_setup(s, n, kinds, xyz, interval, t_start, diameter, height, &
+                              lowpass, threshold, n_cols, ierr, errmsg)
     type(solver_t), intent(inout) :: s
-    integer, intent(in) :: n_vel, n_wave
-    real(wp), intent(in) :: vel_xyz(:), wave_xy(:)
+    integer, intent(in) :: n
+    integer, intent(in) :: kinds(:)
+    real(wp), intent(in) :: xyz(:)
     real(wp), intent(in) :: interval, t_start, diameter, height, lowpass, threshold
+    integer, intent(out) :: n_cols
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
+    n_cols = 0
     if (s%ready /= 1) then
       ierr = 1; errmsg = 'probes: the solver is not set up (call setup first)'; return
     end if
-    call probes_setup(s%probes, s%opt, n_vel, vel_xyz, n_wave, wave_xy, interval, t_start, diameter, height, &
-                      lowpass, threshold, ierr, errmsg)
+    call probes_setup(s%probes, s%opt, n, kinds, xyz, interval, t_start, diameter, height, &
+                      lowpass, threshold, n_cols, ierr, errmsg)
   end subroutine api_probes_setup
 
   !> Number of probe samples taken and not yet copied out by api_probes_take.
@@ -252,13 +256,13 @@ contains
   end subroutine api_probes_pending
 
   !> Copies the pending samples out, oldest first, and forgets them: times, steps, then per
-  !> sample the velocity (dim per velocity probe), coverage, raw and low-passed elevation.
-  subroutine api_probes_take(s, times, steps, vel, cov, eta, eta_lp, ierr, errmsg)
+  !> sample the n_cols values of the probes (probe after probe, in their order of definition).
+  subroutine api_probes_take(s, times, steps, values, ierr, errmsg)
     type(solver_t), intent(inout) :: s
-    real(wp), intent(inout) :: times(:), steps(:), vel(:), cov(:), eta(:), eta_lp(:)
+    real(wp), intent(inout) :: times(:), steps(:), values(:)
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
-    call probes_take(s%probes, times, steps, vel, cov, eta, eta_lp, ierr, errmsg)
+    call probes_take(s%probes, times, steps, values, ierr, errmsg)
   end subroutine api_probes_take
 
   !> Samples every probe now (tests, post-processing). May re-sort the particles by cell, as
@@ -297,9 +301,9 @@ contains
   end subroutine api_free_surface_divergence
 
   !> Checkpoints: the probes' carried-over state: the index of the next scheduled sample
-  !> (next_time = start + next_k * interval) and, per wave probe, the low-pass filter memory
-  !> fstate = x(n-1), x(n-2), y(n-1), y(n-2) (4 values per probe) and fstarted (1 once the
-  !> filter has seen a finite sample). Refused while samples are pending: take them first,
+  !> (next_time = start + next_k * interval) and, per probe, the low-pass filter memory
+  !> fstate = x(n-1), x(n-2), y(n-1), y(n-2) (4 values per probe; used by wave probes) and
+  !> fstarted (1 once the filter has seen a finite sample). Refused while samples are pending: take them first,
   !> so that a checkpoint never holds samples the probe file does not.
   subroutine api_probes_get_state(s, next_k, next_time, fstate, fstarted, ierr, errmsg)
     type(solver_t), intent(in) :: s
@@ -316,7 +320,7 @@ contains
     next_time = 0.0_wp
     call check_probe_state(s, size(fstate), size(fstarted), ierr, errmsg)
     if (ierr /= 0) return
-    nw = s%probes%n_wave
+    nw = s%probes%n
     if (s%probes%count /= 0) then
       ierr = 1; write (errmsg, '(a,i0,a)') 'probes state: ', s%probes%count, &
         ' samples are pending: take them (api_probes_take) before saving the state'; return
@@ -341,7 +345,7 @@ contains
     errmsg = ''
     call check_probe_state(s, size(fstate), size(fstarted), ierr, errmsg)
     if (ierr /= 0) return
-    nw = s%probes%n_wave
+    nw = s%probes%n
     if (next_k < 0 .or. any(fstarted < 0) .or. any(fstarted > 1)) then
       ierr = 1; write (errmsg, '(a,i0,a)') 'probes state: next_k = ', next_k, &
         ' must be >= 0 and fstarted 0 or 1'; return
@@ -364,10 +368,10 @@ contains
     if (s%probes%active /= 1) then
       ierr = 1; errmsg = 'probes: no probes are defined'; return
     end if
-    nw = max(1, s%probes%n_wave)
+    nw = max(1, s%probes%n)
     if (n_fstate /= 4 * nw .or. n_fstarted /= nw) then
       ierr = 1; write (errmsg, '(a,i0,a,i0,a)') 'probes state: fstate must hold ', 4 * nw, &
-        ' values and fstarted ', nw, ' (4 and 1 per wave probe, at least one)'
+        ' values and fstarted ', nw, ' (4 and 1 per probe, at least one)'
     end if
   end subroutine check_probe_state
 

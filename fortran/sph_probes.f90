@@ -30,6 +30,17 @@
 !> and, unlike integrating c over the depth, it needs no bed level (the rough bed has none).
 !> Optionally the elevations pass a causal second-order Butterworth low-pass (like the
 !> instruments' 10 Hz filter) designed for the nominal sampling interval.
+!>
+!> Pressure probe: the Shepard interpolation of the fluid pressure at a point,
+!>   p(x) = sum_j V_j W(x - x_j) p_j / sum_j V_j W(x - x_j),
+!> with the colour c(x) = sum_j V_j W beside it (NaN pressure where c < 1/2: outside the fluid).
+!>
+!> Probe kinds. Every probe has a kind (probe_velocity, probe_wave, probe_pressure), a position
+!> (probe_coords of them) and a row of probe_values values in each sample; the samples of all
+!> probes share one buffer, a column block per probe in the order of the definition. The
+!> Python declaration of each kind (sphysics_rough.probes.PROBE_KINDS) names the values; adding
+!> a kind is its code, its counts in probe_coords / probe_values, its case in probes_sample
+!> and its sampling routine here, and its declaration there.
 module sph_probes
   use, intrinsic :: ieee_arithmetic, only: ieee_value, ieee_quiet_nan
   use sph_kinds, only: wp, max_dim, errmsg_len, pi
@@ -41,14 +52,20 @@ module sph_probes
   implicit none
   private
   public :: probes_t, probes_setup, probes_due, probes_sample, probes_take, free_surface_divergence
+  public :: probe_velocity, probe_wave, probe_pressure, probe_coords, probe_values
+
+  !> Probe kinds (sphysics_rough.probes.PROBE_KINDS declares the same codes).
+  integer, parameter :: probe_velocity = 1, probe_wave = 2, probe_pressure = 3
 
   !> Probe positions, sampling schedule, filter state and the buffer of samples not yet taken.
   type probes_t
     integer :: active = 0                    !< 1 after probes_setup with at least one probe
     integer :: dim = 2
-    integer :: n_vel = 0, n_wave = 0, n_nodes = 0
-    real(wp), allocatable :: vel_at(:,:)     !< (max_dim, n_vel) centres of the sampling volumes
-    real(wp), allocatable :: wave_at(:,:)    !< (max_dim, n_wave) horizontal positions (vertical unused)
+    integer :: n = 0, n_nodes = 0
+    integer :: n_cols = 0                    !< values per sample row (all probes)
+    integer, allocatable :: kind(:)          !< (n) probe kind
+    integer, allocatable :: col(:)           !< (n) first column of the probe's values in a sample row
+    real(wp), allocatable :: at(:,:)         !< (max_dim, n) position (a wave probe: horizontal only)
     real(wp), allocatable :: node_off(:,:)   !< (max_dim, n_nodes) quadrature nodes of the volume
     real(wp), allocatable :: node_w(:)       !< (n_nodes) their weights (sum 1)
     real(wp) :: interval = 0.0_wp            !< sampling interval [s]
@@ -59,40 +76,75 @@ module sph_probes
     ! low-pass filter (second-order Butterworth); lowpass = 0: off
     real(wp) :: lowpass = 0.0_wp
     real(wp) :: b0 = 1.0_wp, b1 = 0.0_wp, b2 = 0.0_wp, a1 = 0.0_wp, a2 = 0.0_wp
-    real(wp), allocatable :: fstate(:,:)     !< (4, n_wave) x(n-1), x(n-2), y(n-1), y(n-2)
-    integer, allocatable :: fstarted(:)      !< 1 once a probe's filter has seen a finite sample
+    real(wp), allocatable :: fstate(:,:)     !< (4, n) x(n-1), x(n-2), y(n-1), y(n-2) (wave probes)
+    integer, allocatable :: fstarted(:)      !< (n) 1 once a probe's filter has seen a finite sample
     ! samples not yet taken by Python
     integer :: count = 0, capacity = 0
     real(wp), allocatable :: buf_time(:), buf_step(:)
-    real(wp), allocatable :: buf_vel(:,:)    !< (dim * n_vel, capacity)
-    real(wp), allocatable :: buf_cov(:,:)    !< (n_vel, capacity) share of the volume in the fluid
-    real(wp), allocatable :: buf_eta(:,:)    !< (n_wave, capacity) raw elevation
-    real(wp), allocatable :: buf_eta_lp(:,:) !< (n_wave, capacity) low-passed elevation
+    real(wp), allocatable :: buf(:,:)        !< (n_cols, capacity) the probes' values, probe after probe
     integer, allocatable :: cand(:)          !< scratch: column particles of a wave probe
   end type probes_t
 
 contains
 
-  !> Defines the probes (replacing earlier ones). vel_xyz and wave_xy hold dim and dim-1
-  !> coordinates per probe, probe after probe. Sampling starts at t_start.
-  subroutine probes_setup(pr, opt, n_vel, vel_xyz, n_wave, wave_xy, interval, t_start, diameter, height, &
-                          lowpass, threshold, ierr, errmsg)
+  !> Coordinates of a probe's position: a point (dim) or a horizontal position (dim - 1); 0: no such kind.
+  pure integer function probe_coords(kind, dim)
+    integer, intent(in) :: kind, dim
+    select case (kind)
+    case (probe_velocity, probe_pressure)
+      probe_coords = dim
+    case (probe_wave)
+      probe_coords = dim - 1
+    case default
+      probe_coords = 0
+    end select
+  end function probe_coords
+
+  !> Values a probe of this kind records per sample: velocity dim components and the coverage;
+  !> wave the raw and low-passed elevation; pressure the pressure and the colour. 0: no such kind.
+  pure integer function probe_values(kind, dim)
+    integer, intent(in) :: kind, dim
+    select case (kind)
+    case (probe_velocity)
+      probe_values = dim + 1
+    case (probe_wave, probe_pressure)
+      probe_values = 2
+    case default
+      probe_values = 0
+    end select
+  end function probe_values
+
+  !> Defines the probes (replacing earlier ones): n probes of the given kinds, probe k at
+  !> xyz(max_dim*(k-1)+1 : max_dim*(k-1)+probe_coords(kind(k))). Sampling starts at t_start.
+  !> n_cols: the values per sample row, probe after probe (probe_values each).
+  subroutine probes_setup(pr, opt, n, kinds, xyz, interval, t_start, diameter, height, &
+                          lowpass, threshold, n_cols, ierr, errmsg)
     type(probes_t), intent(inout) :: pr
     type(options_t), intent(in) :: opt
-    integer, intent(in) :: n_vel, n_wave
-    real(wp), intent(in) :: vel_xyz(:), wave_xy(:), interval, t_start, diameter, height, lowpass, threshold
+    integer, intent(in) :: n
+    integer, intent(in) :: kinds(:)
+    real(wp), intent(in) :: xyz(:), interval, t_start, diameter, height, lowpass, threshold
+    integer, intent(out) :: n_cols
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: dim, k, d, nh
     real(wp) :: gl(3), glw(3), disc(2, 7), discw(7), kk, norm, x
     ierr = 0
     errmsg = ''
+    n_cols = 0
     dim = opt%dim
-    if (n_vel < 0 .or. n_wave < 0 .or. size(vel_xyz) < dim * n_vel .or. size(wave_xy) < (dim - 1) * n_wave) then
-      ierr = 1; write (errmsg, '(a,i0,a,i0,a)') 'probes: n_vel = ', n_vel, ', n_wave = ', n_wave, &
-        ' must be >= 0 and the coordinate arrays must hold dim (velocity) and dim-1 (wave) values per probe'
+    if (n < 0 .or. size(kinds) < n .or. size(xyz) < max_dim * n) then
+      ierr = 1; write (errmsg, '(a,i0,a)') 'probes: n = ', n, &
+        ' must be >= 0, with a kind and max_dim coordinates per probe'
       return
     end if
+    do k = 1, n
+      if (probe_values(kinds(k), dim) == 0) then
+        ierr = 1; write (errmsg, '(a,i0,a,i0,a)') 'probes: probe ', k - 1, ' has kind ', kinds(k), &
+          ': must be 1 (velocity), 2 (wave) or 3 (pressure)'
+        return
+      end if
+    end do
     if (.not. (interval > 0.0_wp .and. interval <= 1.0e3_wp)) then
       ierr = 1; write (errmsg, '(a,es12.5,a)') 'invalid probes.interval = ', interval, ': must lie in (0, 1000] s'
       return
@@ -112,29 +164,29 @@ contains
         ': must lie in (0, ', dim, ') (div r of an interior particle is dim)'
       return
     end if
-    call check_inside(opt, 'velocity probe ', vel_xyz, n_vel, dim, ierr, errmsg)
-    if (ierr /= 0) return
-    call check_inside(opt, 'wave probe ', wave_xy, n_wave, dim - 1, ierr, errmsg)
+    call check_inside(opt, n, kinds, xyz, ierr, errmsg)
     if (ierr /= 0) return
 
     pr%dim = dim
-    pr%n_vel = n_vel
-    pr%n_wave = n_wave
+    pr%n = n
     pr%interval = interval
     pr%t0 = t_start
     pr%next_k = 0
     pr%threshold = threshold
     pr%dz = 0.25_wp * opt%dx
-    if (allocated(pr%vel_at)) deallocate(pr%vel_at, pr%wave_at, pr%node_off, pr%node_w, pr%fstate, pr%fstarted)
-    allocate(pr%vel_at(max_dim, max(1, n_vel)), pr%wave_at(max_dim, max(1, n_wave)))
-    pr%vel_at = 0.0_wp
-    pr%wave_at = 0.0_wp
-    do k = 1, n_vel
-      pr%vel_at(1:dim, k) = vel_xyz(dim * (k - 1) + 1:dim * k)
+    if (allocated(pr%at)) deallocate(pr%at, pr%kind, pr%col, pr%node_off, pr%node_w, pr%fstate, pr%fstarted)
+    allocate(pr%at(max_dim, max(1, n)), pr%kind(max(1, n)), pr%col(max(1, n)))
+    pr%at = 0.0_wp
+    pr%kind = 0
+    pr%col = 1
+    do k = 1, n
+      pr%kind(k) = kinds(k)
+      pr%col(k) = n_cols + 1
+      n_cols = n_cols + probe_values(kinds(k), dim)
+      d = probe_coords(kinds(k), dim)
+      pr%at(1:d, k) = xyz(max_dim * (k - 1) + 1:max_dim * (k - 1) + d)
     end do
-    do k = 1, n_wave
-      pr%wave_at(1:dim - 1, k) = wave_xy((dim - 1) * (k - 1) + 1:(dim - 1) * k)
-    end do
+    pr%n_cols = n_cols
 
     ! quadrature of the sampling volume
     gl = [-sqrt(0.6_wp), 0.0_wp, sqrt(0.6_wp)]
@@ -183,13 +235,15 @@ contains
       pr%a1 = 2.0_wp * (kk * kk - 1.0_wp) * norm
       pr%a2 = (1.0_wp - sqrt(2.0_wp) * kk + kk * kk) * norm
     end if
-    allocate(pr%fstate(4, max(1, n_wave)), pr%fstarted(max(1, n_wave)))
+    allocate(pr%fstate(4, max(1, n)), pr%fstarted(max(1, n)))
     pr%fstate = 0.0_wp
     pr%fstarted = 0
 
     pr%count = 0
+    pr%capacity = 0
+    if (allocated(pr%buf)) deallocate(pr%buf, pr%buf_time, pr%buf_step)
     call grow_buffer(pr, 64)
-    pr%active = merge(1, 0, n_vel + n_wave > 0)
+    pr%active = merge(1, 0, n > 0)
   end subroutine probes_setup
 
   !> True when a sample is due at the end of a step at time t.
@@ -209,8 +263,8 @@ contains
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: t
     integer, intent(in) :: step
-    integer :: k, slot, dim
-    real(wp) :: v(max_dim), cov, eta
+    integer :: k, slot, dim, c
+    real(wp) :: v(max_dim), cov, eta, press, colour
     if (pr%active /= 1) return
     if (pr%count == pr%capacity) call grow_buffer(pr, 2 * pr%capacity)
     dim = pr%dim
@@ -218,15 +272,22 @@ contains
     slot = pr%count
     pr%buf_time(slot) = t
     pr%buf_step(slot) = real(step, wp)
-    do k = 1, pr%n_vel
-      call volume_velocity(pr, p, g, ker, pr%vel_at(:, k), v, cov)
-      pr%buf_vel(dim * (k - 1) + 1:dim * k, slot) = v(1:dim)
-      pr%buf_cov(k, slot) = cov
-    end do
-    do k = 1, pr%n_wave
-      eta = column_elevation(pr, p, g, ker, pr%wave_at(:, k))
-      pr%buf_eta(k, slot) = eta
-      pr%buf_eta_lp(k, slot) = lowpass_step(pr, k, eta)
+    do k = 1, pr%n
+      c = pr%col(k)
+      select case (pr%kind(k))
+      case (probe_velocity)
+        call volume_velocity(pr, p, g, ker, pr%at(:, k), v, cov)
+        pr%buf(c:c + dim - 1, slot) = v(1:dim)
+        pr%buf(c + dim, slot) = cov
+      case (probe_wave)
+        eta = column_elevation(pr, p, g, ker, pr%at(:, k))
+        pr%buf(c, slot) = eta
+        pr%buf(c + 1, slot) = lowpass_step(pr, k, eta)
+      case (probe_pressure)
+        call point_pressure(p, g, ker, pr%at(:, k), press, colour)
+        pr%buf(c, slot) = press
+        pr%buf(c + 1, slot) = colour
+      end select
     end do
     ! the next scheduled time after t (scheduled times a long step jumped over are skipped)
     do while (pr%t0 + real(pr%next_k, wp) * pr%interval <= t + 1.0e-12_wp * pr%interval)
@@ -234,34 +295,26 @@ contains
     end do
   end subroutine probes_sample
 
-  !> Copies the buffered samples out (oldest first) and empties the buffer.
-  subroutine probes_take(pr, times, steps, vel, cov, eta, eta_lp, ierr, errmsg)
+  !> Copies the buffered samples out (oldest first) and empties the buffer: times, steps and
+  !> values (n_cols per sample, sample after sample).
+  subroutine probes_take(pr, times, steps, values, ierr, errmsg)
     type(probes_t), intent(inout) :: pr
-    real(wp), intent(inout) :: times(:), steps(:), vel(:), cov(:), eta(:), eta_lp(:)
+    real(wp), intent(inout) :: times(:), steps(:), values(:)
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
-    integer :: m, nv, nw
+    integer :: m, nc
     ierr = 0
     errmsg = ''
     m = pr%count
-    nv = pr%dim * pr%n_vel
-    nw = pr%n_wave
-    if (size(times) < m .or. size(steps) < m .or. size(vel) < nv * m .or. size(cov) < pr%n_vel * m &
-        .or. size(eta) < nw * m .or. size(eta_lp) < nw * m) then
+    nc = pr%n_cols
+    if (size(times) < m .or. size(steps) < m .or. size(values) < nc * m) then
       ierr = 1; write (errmsg, '(a,i0,a)') 'probes_take: arrays too small for ', m, ' samples'
       return
     end if
     if (m == 0) return
     times(1:m) = pr%buf_time(1:m)
     steps(1:m) = pr%buf_step(1:m)
-    if (nv > 0) then
-      vel(1:nv * m) = reshape(pr%buf_vel(1:nv, 1:m), [nv * m])
-      cov(1:pr%n_vel * m) = reshape(pr%buf_cov(1:pr%n_vel, 1:m), [pr%n_vel * m])
-    end if
-    if (nw > 0) then
-      eta(1:nw * m) = reshape(pr%buf_eta(1:nw, 1:m), [nw * m])
-      eta_lp(1:nw * m) = reshape(pr%buf_eta_lp(1:nw, 1:m), [nw * m])
-    end if
+    if (nc > 0) values(1:nc * m) = reshape(pr%buf(1:nc, 1:m), [nc * m])
     pr%count = 0
   end subroutine probes_take
 
@@ -282,24 +335,25 @@ contains
 
   ! -- internals -----------------------------------------------------------------------
 
-  !> ierr = 1 if a coordinate of one of the n points (ncoord each, packed) lies outside the
-  !> domain on a non-periodic axis; what names the point kind in the message.
-  subroutine check_inside(opt, what, xyz, n, ncoord, ierr, errmsg)
+  !> ierr = 1 if a coordinate of one of the n probes lies outside the domain on a non-periodic axis.
+  subroutine check_inside(opt, n, kinds, xyz, ierr, errmsg)
     type(options_t), intent(in) :: opt
-    character(len=*), intent(in) :: what
+    integer, intent(in) :: n, kinds(:)
     real(wp), intent(in) :: xyz(:)
-    integer, intent(in) :: n, ncoord
     integer, intent(out) :: ierr
     character(len=*), intent(inout) :: errmsg
+    character(len=*), parameter :: names(3) = [character(len=8) :: 'velocity', 'wave', 'pressure']
     integer :: k, d
     real(wp) :: x
     ierr = 0
     do k = 1, n
-      do d = 1, ncoord
-        x = xyz(ncoord * (k - 1) + d)
+      do d = 1, probe_coords(kinds(k), opt%dim)
+        x = xyz(max_dim * (k - 1) + d)
         if (opt%periodic(d) == 0 .and. .not. (x >= opt%domain_min(d) .and. x <= opt%domain_max(d))) then
-          ierr = 1; write (errmsg, '(a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') what, k - 1, &
-            ' coordinate ', d, ' = ', x, ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
+          ! (the probe's index among those of its kind, as the case lists them)
+          ierr = 1; write (errmsg, '(a,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') trim(names(kinds(k))), &
+            ' probe ', count(kinds(1:k - 1) == kinds(k)), ' coordinate ', d, ' = ', x, &
+            ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
           return
         end if
       end do
@@ -309,26 +363,18 @@ contains
   subroutine grow_buffer(pr, cap)
     type(probes_t), intent(inout) :: pr
     integer, intent(in) :: cap
-    real(wp), allocatable :: t1(:), t2(:), a(:,:), b(:,:), c(:,:), d(:,:)
-    integer :: m, nv
+    real(wp), allocatable :: t1(:), t2(:), a(:,:)
+    integer :: m
     m = pr%count
-    nv = pr%dim * pr%n_vel
-    allocate(t1(cap), t2(cap), a(max(1, nv), cap), b(max(1, pr%n_vel), cap), c(max(1, pr%n_wave), cap), &
-             d(max(1, pr%n_wave), cap))
+    allocate(t1(cap), t2(cap), a(max(1, pr%n_cols), cap))
     if (m > 0) then
       t1(1:m) = pr%buf_time(1:m)
       t2(1:m) = pr%buf_step(1:m)
-      a(:, 1:m) = pr%buf_vel(:, 1:m)
-      b(:, 1:m) = pr%buf_cov(:, 1:m)
-      c(:, 1:m) = pr%buf_eta(:, 1:m)
-      d(:, 1:m) = pr%buf_eta_lp(:, 1:m)
+      a(:, 1:m) = pr%buf(:, 1:m)
     end if
     call move_alloc(t1, pr%buf_time)
     call move_alloc(t2, pr%buf_step)
-    call move_alloc(a, pr%buf_vel)
-    call move_alloc(b, pr%buf_cov)
-    call move_alloc(c, pr%buf_eta)
-    call move_alloc(d, pr%buf_eta_lp)
+    call move_alloc(a, pr%buf)
     pr%capacity = cap
   end subroutine grow_buffer
 
@@ -490,6 +536,40 @@ contains
       end do
     end do
   end subroutine point_shepard
+
+  !> Shepard-interpolated fluid pressure at point x and the colour sum_j V_j W (pressure NaN
+  !> where the colour is below 1/2: the point lies outside the fluid).
+  subroutine point_pressure(p, g, ker, x, press, colour)
+    type(particles_t), intent(in) :: p
+    type(grid_t), intent(in) :: g
+    type(kernel_t), intent(in) :: ker
+    real(wp), intent(in) :: x(max_dim)
+    real(wp), intent(out) :: press, colour
+    real(wp) :: xi(max_dim), r2, w, f, vw, sgn, num
+    integer :: image, j, cells(27), ncells, c
+    colour = 0.0_wp
+    num = 0.0_wp
+    do image = 1, grid_point_images(g, x, ker%h)
+      call grid_point_image(g, x, image, xi, sgn)
+      call grid_point_cells(g, xi, cells, ncells)
+      do c = 1, ncells
+        do j = g%cell_start(cells(c)), g%cell_start(cells(c) + 1) - 1
+          if (p%kind(j) /= kind_fluid) cycle
+          r2 = grid_point_r2(g, xi, p%pos(:, j), p%dim)
+          if (r2 >= ker%support2) cycle
+          call kernel_eval(ker, sqrt(r2), w, f)
+          vw = p%mass(j) / p%rho(j) * w
+          colour = colour + vw
+          num = num + vw * p%press(j)
+        end do
+      end do
+    end do
+    if (colour >= 0.5_wp) then
+      press = num / colour
+    else
+      press = ieee_value(1.0_wp, ieee_quiet_nan)
+    end if
+  end subroutine point_pressure
 
   !> div r = -sum_j V_j r^2 F(r) at point x over all particles (fluid and boundary).
   real(wp) function point_divergence(p, g, ker, x) result(divr)

@@ -13,7 +13,7 @@ from sphysics_rough.probes import ProbeData
 def _probe_data(time, positions, u, w, eta=None, wave_positions=None):
     m = len(time)
     eta = np.zeros((m, 0)) if eta is None else eta
-    return ProbeData(dim=2, time=np.asarray(time), step=np.arange(m), velocity_position=np.asarray(positions),
+    return ProbeData.from_arrays(dim=2, time=np.asarray(time), step=np.arange(m), velocity_position=np.asarray(positions),
                      wave_position=np.zeros((0, 1)) if wave_positions is None else np.asarray(wave_positions),
                      velocity={"u": u, "w": w}, coverage=np.ones_like(u), eta=eta, eta_lowpass=eta)
 

@@ -136,7 +136,7 @@ def test_probe_state_in_the_checkpoint_matters(tmp_path):
     part.run(until=0.025, output_every=0.04, progress=False)
     part.advance(0.035, 100000)   # the sample at t = 0.03 waits in the core
     with pytest.raises(ValueError, match="pending"):
-        part._core.probes_state(len(cfg.probes.wave))
+        part._core.probes_state(part.probes.n_probes)
     ck = checkpoint.write_checkpoint(part, tmp_path / "ck.h5", checkpoint.Schedule(0.04, 0.04, 0.08, 0.0))
     before = part.probes.data()         # the checkpoint stored the pending sample first
     ref_keep = ref.time <= part.time

@@ -162,7 +162,7 @@ def _lateral_probes(tau_shape, seed=0, samples=4000):
     b = rng.standard_normal((samples, len(y)))
     c = np.sqrt(np.clip(tau_shape(y), 0, 1))
     u, w = 0.03 * a, -0.03 * (c * a + np.sqrt(1 - c ** 2) * b)
-    data = ProbeData(3, np.arange(samples) * 0.01, np.arange(samples), pos, np.zeros((0, 2)),
+    data = ProbeData.from_arrays(3, np.arange(samples) * 0.01, np.arange(samples), pos, np.zeros((0, 2)),
                      {"u": 0.4 + u, "v": 0.0 * u, "w": w}, np.ones_like(u), np.zeros((samples, 0)),
                      np.zeros((samples, 0)))
     stats = analysis.velocity_statistics(data, detrend=True)

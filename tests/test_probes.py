@@ -113,12 +113,13 @@ def test_free_surface_flags_top_rows_of_still_water():
 
 
 def test_probes_do_not_change_the_solution():
-    """A moving rough-channel flow, with 20 probes at 100 Hz and without: bitwise identical."""
+    """A moving rough-channel flow, with 22 probes of the three kinds at 100 Hz and without: bitwise identical."""
     base = load_case("condition8", quick=True, overrides={"probes.velocity": [], "probes.wave": []})
     sim0 = sr.Simulation(base, threads=1)
     sim0.run(until=0.15, output_every=0.15, progress=False)
     probes = {"probes.velocity": [[0.2, 0.03 + 0.005 * k] for k in range(12)],
-              "probes.wave": [0.02 + 0.045 * k for k in range(8)], "probes.interval": 0.01}
+              "probes.wave": [0.02 + 0.045 * k for k in range(8)], "probes.interval": 0.01,
+              "probes.pressure": [[0.1, 0.05], [0.3, 0.08]]}
     sim1 = sr.Simulation(base.with_overrides(probes), threads=1)
     sim1.run(until=0.15, output_every=0.15, progress=False)
     d = sim1.probes.data()
@@ -175,7 +176,7 @@ def test_report_command_writes_figures_and_table(tmp_path):
     from sphysics_rough.case import main
     run = tmp_path / "c8"
     assert main(["condition8", "--quick", "--until", "0.3", "--output-every", "0.1", "--out", str(run),
-                 "--threads", "1", "--no-progress"]) == 0
+                 "--threads", "1", "--no-progress", "--set", "probes.pressure=[[0.2, 0.05]]"]) == 0
     for name in ("probes.h5", "report.md", "instruments_profile.png", "instruments_profile.pdf",
                  "instruments_surface.png"):
         assert (run / name).is_file(), name
@@ -184,6 +185,72 @@ def test_report_command_writes_figures_and_table(tmp_path):
     for row in ("U (bulk velocity)", "ks (log-law fit)", "rms surface elevation", "sigma of W(r)", "L0 of W(r)",
                 "height of the velocity maximum", "Horoshenkov et al. 2013"):
         assert row in text, row
+    # a kind without its own analysis (the pressure probe) is reported by its declared values
+    assert "| pressure | 0 | 0.2, 0.05 | p |" in text and "| Pa |" in text
+    assert (tmp_path / "rep" / "probe_means.csv").is_file()
     data = read_probes(run)
     assert data.velocity["u"].shape == (len(data.time), 20) and data.eta.shape == (len(data.time), 8)
+    assert data["pressure"].values["p"].shape == (len(data.time), 1)
     assert report.main([str(run), "--from", "5.0"]) == 2   # outside the sampled times
+
+
+# -- the pressure probe: a kind added by its declaration (probe_kinds), its sampling routine
+#    (sph_probes point_pressure) and these tests -------------------------------------------------
+def test_pressure_probe_returns_a_uniform_pressure_field():
+    """Shepard interpolation of a uniform particle pressure gives it back to round-off inside
+    the fluid, with colour ~1; above the surface the pressure is NaN and the colour 0."""
+    cfg = _still_water(pressure=[[0.5, 0.4], [0.03, 0.05], [0.5, 0.9]])
+    sim = sr.Simulation(cfg, threads=1)
+    sim.view("press")[...] = 1234.5
+    sim.sample_probes_now()
+    g = sim.probes.data()["pressure"]
+    p, colour = g.values["p"][0], g.values["colour"][0]
+    assert np.all(np.abs(p[:2] - 1234.5) < 1e-9 * 1234.5)
+    assert abs(colour[0] - 1.0) < 0.02 and np.isnan(p[2]) and colour[2] == 0.0
+
+
+def test_pressure_probe_reads_the_hydrostatic_pressure_of_still_water(tmp_path):
+    """Still water settled for 0.6 s: the probes read rho0 g (surface - z) within 5 % at mid depth
+    and its gradient within 5 %; the samples reach probes.h5 with their units."""
+    depths = [0.1, 0.2, 0.4, 0.6, 0.7]
+    cfg = _still_water(pressure=[[0.5, z] for z in depths], interval=0.01)
+    sim = sr.Simulation(cfg, threads=1)
+    sim.run(until=0.6, output_every=0.3, output_dir=tmp_path / "run", progress=False)
+    group = read_probes(tmp_path / "run").since(0.3)["pressure"]
+    p = np.nanmean(group.values["p"], axis=0)
+    hydro = cfg.physics.rho0 * 9.81 * (cfg.geometry.fill_depth - np.asarray(depths))
+    assert np.all(np.abs(p / hydro - 1) < 0.05), p / hydro
+    slope = np.polyfit(depths, p, 1)[0]
+    assert abs(-slope / (cfg.physics.rho0 * 9.81) - 1) < 0.05, slope
+    import h5py
+    with h5py.File(tmp_path / "run" / "probes.h5", "r") as fh:
+        assert fh["pressure/p"].attrs["units"] == "Pa" and fh["pressure/p"].shape[1] == len(depths)
+        assert fh["pressure/position"].shape == (len(depths), 2)
+
+
+def test_probe_table_lists_every_kind_and_value():
+    cfg = _still_water(pressure=[[0.5, 0.4]], velocity=[[0.5, 0.3]], wave=[0.5])
+    sim = sr.Simulation(cfg, threads=1)
+    sim.sample_probes_now()
+    table = sim.probes.data().table()
+    assert set(zip(table.kind, table.value)) == {("velocity", "u"), ("velocity", "w"), ("velocity", "coverage"),
+                                                 ("wave", "eta"), ("wave", "eta_lowpass"), ("pressure", "p"),
+                                                 ("pressure", "colour")}
+    assert table.loc[table.value == "p", "units"].item() == "Pa"
+
+
+def test_a_probe_file_from_before_a_kind_existed_is_continued(tmp_path):
+    """A run whose probes.h5 predates a declared kind (no group for it) resumes: the group is
+    added, the record goes on without a gap."""
+    import h5py
+
+    from sphysics_rough.case import main
+    run = tmp_path / "run"
+    assert main(["still_water", "--quick", "--out", str(run), "--threads", "1", "--no-progress", "--until", "0.1",
+                 "--output-every", "0.05", "--set", "probes.wave=[0.5]", "--set", "probes.interval=0.02"]) == 0
+    with h5py.File(run / "probes.h5", "a") as fh:
+        del fh["pressure"]
+    assert main(["--resume", str(run), "--until", "0.2", "--threads", "1", "--no-progress"]) == 0
+    d = read_probes(run)
+    assert d["pressure"].position.shape == (0, 2) and d["pressure"].values["p"].shape == (len(d.time), 0)
+    assert d.time[-1] > 0.17 and np.all(np.diff(d.time) > 0) and np.all(np.isfinite(d.eta))

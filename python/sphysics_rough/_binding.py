@@ -104,48 +104,48 @@ class CoreSolver:
         self._s.phase_seconds[...] = 0.0
 
     # -- virtual instruments (sphysics_rough.probes) ---------------------------------------
-    def probes_setup(self, velocity, wave, *, interval: float, start: float, diameter: float, height: float,
-                     lowpass_hz: float, surface_threshold: float) -> None:
-        """Defines the probes: velocity (n_vel, dim) centres, wave (n_wave, dim - 1) positions."""
-        vel = np.ascontiguousarray(np.asarray(velocity, dtype=np.float64).ravel())
-        wav = np.ascontiguousarray(np.asarray(wave, dtype=np.float64).ravel())
-        n_vel, n_wave = len(velocity), len(wave)
-        _call("api_probes_setup", self._s, n_vel, vel if vel.size else np.zeros(1), n_wave,
-                                    wav if wav.size else np.zeros(1), float(interval), float(start),
-                                    float(diameter), float(height), float(lowpass_hz), float(surface_threshold), error=ConfigError)
+    def probes_setup(self, kinds, positions, *, interval: float, start: float, diameter: float, height: float,
+                     lowpass_hz: float, surface_threshold: float) -> int:
+        """Defines the probes: one kind code (sph_probes) and one position (up to 3 coordinates,
+        the kind's own first) per probe; returns the number of values per sample row."""
+        n = len(kinds)
+        xyz = np.zeros((max(1, n), 3))
+        for k, pos in enumerate(positions):
+            xyz[k, :len(pos)] = pos
+        codes = np.asarray(list(kinds) or [0], dtype=np.int32)
+        n_cols = _call("api_probes_setup", self._s, n, codes, np.ascontiguousarray(xyz.ravel()), float(interval),
+                       float(start), float(diameter), float(height), float(lowpass_hz), float(surface_threshold),
+                       error=ConfigError)
+        return int(n_cols)
 
-    def probes_take(self, dim: int, n_vel: int, n_wave: int) -> dict[str, np.ndarray]:
-        """The samples taken since the last call: time, step (m,), vel (m, n_vel, dim),
-        coverage (m, n_vel), eta and eta_lowpass (m, n_wave)."""
+    def probes_take(self, n_cols: int) -> dict[str, np.ndarray]:
+        """The samples taken since the last call: time, step (m,) and values (m, n_cols), each
+        row the probes' values probe after probe."""
         m = int(_api().api_probes_pending(self._s))
-        bufs = [np.zeros(max(1, k), dtype=np.float64) for k in (m, m, m * n_vel * dim, m * n_vel, m * n_wave,
-                                                                 m * n_wave)]
+        bufs = [np.zeros(max(1, k), dtype=np.float64) for k in (m, m, m * n_cols)]
         _call("api_probes_take", self._s, *bufs, error=ConfigError)
-        t, step, vel, cov, eta, eta_lp = bufs
-        return {"time": t[:m], "step": step[:m].astype(np.int64),
-                "vel": vel[:m * n_vel * dim].reshape(m, n_vel, dim),
-                "coverage": cov[:m * n_vel].reshape(m, n_vel),
-                "eta": eta[:m * n_wave].reshape(m, n_wave), "eta_lowpass": eta_lp[:m * n_wave].reshape(m, n_wave)}
+        t, step, values = bufs
+        return {"time": t[:m], "step": step[:m].astype(np.int64), "values": values[:m * n_cols].reshape(m, n_cols)}
 
     def probes_sample_now(self) -> None:
         _call("api_probes_sample_now", self._s, error=ConfigError)
 
-    def probes_state(self, n_wave: int) -> dict:
+    def probes_state(self, n: int) -> dict:
         """The probes' carried-over state for a checkpoint: next_k (index of the next scheduled
-        sample), next_time, and per wave probe the low-pass memory fstate (n_wave, 4) and
-        fstarted (n_wave,). Pending samples must have been taken (probes_take) first."""
-        k = max(1, int(n_wave))
+        sample), next_time, and per probe the low-pass memory fstate (n, 4) and fstarted (n,)
+        (used by the kinds that filter). Pending samples must have been taken (probes_take) first."""
+        k = max(1, int(n))
         fstate = np.zeros(4 * k, dtype=np.float64)
         fstarted = np.zeros(k, dtype=np.int32)
         next_k, next_time = _call("api_probes_get_state", self._s, fstate, fstarted, error=ConfigError)
         return {"next_k": int(next_k), "next_time": float(next_time),
-                "fstate": fstate.reshape(k, 4)[:n_wave].copy(), "fstarted": fstarted[:n_wave].copy()}
+                "fstate": fstate.reshape(k, 4)[:n].copy(), "fstarted": fstarted[:n].copy()}
 
     def set_probes_state(self, next_k: int, fstate, fstarted) -> None:
         """Restores :meth:`probes_state` (same probes); empties the pending-sample buffer."""
         fstate = np.asarray(fstate, dtype=np.float64).reshape(-1, 4)
         fstarted = np.asarray(fstarted, dtype=np.int32).ravel()
-        if len(fstate) == 0:   # no wave probes: the core keeps one unused slot
+        if len(fstate) == 0:   # no probes: the core keeps one unused slot
             fstate, fstarted = np.zeros((1, 4)), np.zeros(1, dtype=np.int32)
         _call("api_probes_set_state", self._s, int(next_k), np.ascontiguousarray(fstate.ravel()),
                                         np.ascontiguousarray(fstarted), error=ConfigError)

@@ -26,6 +26,7 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from . import core_schema
 from .errors import ConfigError
+from .probe_kinds import PROBE_KINDS
 
 GRAVITY = 9.81
 #: the largest run the validation accepts (fluid particles; memory is about 1 kB per particle in 3D)
@@ -260,15 +261,15 @@ class FlowConfig(_Section):
 
 
 @dataclass
-class ProbesConfig(_Section):
-    """Virtual instruments sampled during the run (sphysics_rough.probes): velocity probes
-    (ADV-like sampling volumes) and wave probes (free-surface elevation). No probes: none sampled."""
+class _ProbeSettings(_Section):
+    """Virtual instruments sampled during the run (sphysics_rough.probes): one list of positions
+    per probe kind (sphysics_rough.probe_kinds: velocity probes, ADV-like sampling volumes; wave
+    probes, the free-surface elevation; pressure probes) and the settings they share. No probes:
+    none sampled."""
 
     _section = "probes"
     interval: float = _field(0.01, lo=1e-5, hi=100.0, doc="sampling interval [s] (0.01: 100 Hz, as the ADV)")
     start: float = _field(0.0, lo=0.0, hi=1e6, doc="first sample time [s]")
-    velocity: list = _field([], doc="velocity probe centres [m], one [x, z] (3D: [x, y, z]) per probe")
-    wave: list = _field([], doc="wave probe positions [m], one x (3D: [x, y]) per probe")
     volume_diameter: float = _field(0.006, lo=0.0, hi=0.1, doc="sampling volume diameter [m] (ADV: 6 mm)")
     volume_height: float = _field(0.006, lo=0.0, hi=0.1, doc="sampling volume height [m] (ADV: 6 mm)")
     lowpass_hz: float = _field(10.0, lo=0.0, hi=1e4, doc="wave probe low-pass cut-off [Hz] (0: off; "
@@ -278,28 +279,39 @@ class ProbesConfig(_Section):
 
     @property
     def defined(self) -> bool:
-        return bool(self.velocity) or bool(self.wave)
+        return any(getattr(self, kind) for kind in PROBE_KINDS)
+
+    def points(self, kind: str, dim: int) -> list[list[float]]:
+        """The positions of the probes of one kind, checked: dim coordinates each (dim - 1 for a
+        kind placed by its horizontal position)."""
+        n = PROBE_KINDS[kind].coords(dim)
+        return [_probe_point(f"probes.{kind}[{k}]", p, n) for k, p in enumerate(getattr(self, kind))]
 
     def velocity_points(self, dim: int) -> list[list[float]]:
-        """The velocity probe centres, checked: dim coordinates each."""
-        return [_probe_point(f"probes.velocity[{k}]", p, dim) for k, p in enumerate(self.velocity)]
+        return self.points("velocity", dim)
 
     def wave_points(self, dim: int) -> list[list[float]]:
-        """The wave probe positions, checked: dim - 1 horizontal coordinates each."""
-        return [_probe_point(f"probes.wave[{k}]", p, dim - 1) for k, p in enumerate(self.wave)]
+        return self.points("wave", dim)
 
     def validate_probes(self, dim: int) -> None:
-        for name in ("velocity", "wave"):
+        for name in PROBE_KINDS:
             if not isinstance(getattr(self, name), list):
                 raise ConfigError(f"probes.{name} = {getattr(self, name)!r} must be a list of positions")
-        self.velocity_points(dim)
-        self.wave_points(dim)
+            self.points(name, dim)
         if self.lowpass_hz > 0 and not self.lowpass_hz < 0.5 / self.interval:
             raise ConfigError(f"probes.lowpass_hz = {self.lowpass_hz!r} is out of range: must be 0 (off) or below the "
                              f"Nyquist frequency 0.5 / probes.interval = {0.5 / self.interval:g} Hz")
         if not self.surface_threshold < dim:
             raise ConfigError(f"probes.surface_threshold = {self.surface_threshold!r} is out of range: must be below "
                              f"dim = {dim} (div r of an interior particle)")
+
+
+# one list of positions per declared probe kind (a new kind needs no edit here)
+ProbesConfig = dataclasses.make_dataclass(
+    "ProbesConfig", [(kind.name, list, _field([], doc=kind.doc)) for kind in PROBE_KINDS.values()],
+    bases=(_ProbeSettings,))
+ProbesConfig.__module__ = __name__   # (pickled configurations, e.g. a Dask sweep's, find the class)
+ProbesConfig.__doc__ = _ProbeSettings.__doc__
 
 
 def _probe_point(name: str, point, n: int) -> list[float]:

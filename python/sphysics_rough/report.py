@@ -35,6 +35,10 @@ MEASURED_UMAX_HEIGHT = 0.7   # y/h of the velocity maximum (brief section 3)
 LOG_FIT_RANGE = 0.3          # log-law fit over y <= 0.3 h (the inner region)
 
 
+#: probe kinds with their own analysis above (profiles, stresses, surface statistics)
+ANALYSED_KINDS = ("velocity", "wave")
+
+
 def _nan(x) -> float:
     return float(x) if x is not None and np.isfinite(x) else float("nan")
 
@@ -66,7 +70,11 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
            "datum_z": datum, "datum_below_crest_D": cfg.bed.datum_below_crest, "depth": depth,
            "average_from_s": t_from, "average_to_s": t_end, "samples": int(len(late.time)),
            "correlation_convention": reference.CORRELATION_CONVENTION}
-    tables: dict = {"data": late, "cfg": cfg}
+    tables: dict = {"data": late, "cfg": cfg, "probe_means": late.table()}
+    # the kinds without an analysis of their own are reported by their declared values
+    # (sphysics_rough.probe_kinds): a new kind shows up here with no change to the report
+    means = tables["probe_means"]
+    out["probe_means"] = means[~means.kind.isin(ANALYSED_KINDS)].to_dict(orient="records")
 
     # velocity: the vertical with the most probes is the profile (the centreline one in the cases)
     # fluctuations about a linear trend: a run that still drifts does not count its drift as turbulence
@@ -319,6 +327,13 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
               f"< {100 * uniform_flow.STEADY_CHANGE:g} %, and u*_total is within {100 * uniform_flow.STEADY_USTAR:g} % of "
               "sqrt(g h S).",
               "- Probe methods: " + str(cfg_methods()), ""]
+    if out.get("probe_means"):
+        lines += ["", "Other instruments (time means over the window; NaN: outside the fluid):", "",
+                  "| kind | probe | position [m] | value | mean | std | units | samples |",
+                  "|---|---|---|---|---|---|---|---|"]
+        lines += [f"| {r['kind']} | {r['probe']} | {r['position']} | {r['value']} | {r['mean']:.5g} | {r['std']:.3g} "
+                  f"| {r['units']} | {r['samples']} |" for r in out["probe_means"]]
+        lines.append("")
     for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note"):
         if k in out:
             lines.append(f"- Note: {out[k]}")
@@ -543,8 +558,9 @@ def write_report(run: str | Path, t_from: float | None = None, out_dir: str | Pa
     if "secondary" in tables:
         files += plot_secondary(out, tables, target / "instruments_secondary")
     io.atomic_text(target / "report.md", markdown(out, tables["cfg"]))
+    io.atomic_text(target / "probe_means.csv", tables["probe_means"].to_csv(index=False))
     io.write_json(target / "report.json", out)
-    return files + [target / "report.md", target / "report.json"]
+    return files + [target / "report.md", target / "report.json", target / "probe_means.csv"]
 
 
 def main(argv: list[str] | None = None) -> int:
