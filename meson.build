@@ -144,6 +144,7 @@ py.install_sources(
   'python/sphysics_rough/command.py',
   'python/sphysics_rough/core_schema.py',
   'python/sphysics_rough/probe_kinds.py',
+  'python/sphysics_rough/studies.py',
   'python/sphysics_rough/core_options.toml',
   subdir: 'sphysics_rough')
 

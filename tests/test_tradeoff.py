@@ -30,13 +30,14 @@ def test_refinement_change_and_convergence_statement():
     assert any(line.startswith("b: U not converged") for line in lines)
 
 
-def test_metrics_of_an_exact_log_law_profile_are_zero(tmp_path):
+def test_registry_metrics_of_an_exact_log_law_profile_are_zero(tmp_path):
     base = load_case("condition8", quick=True)
     cfg = base.with_overrides({"flow.u_star": base.flow.measured_u_star, "flow.ks": base.flow.measured_ks})
     sim = sr.Simulation(cfg)
     sim._record(0.0, 0.0)
     io.write_snapshot(tmp_path / "snapshots" / "snap_00000000.h5", sim.state(), time=0.0, step=0)
-    m = tradeoff.metrics(tmp_path, cfg, sim.diagnostics(), average_from=0.0)
+    from sphysics_rough import metrics
+    m = metrics.compute_metrics(metrics.RunContext(cfg, tmp_path, sim.diagnostics(), average_from=0.0))
     assert m["profile_rmse"] < 1e-12                        # the start is the reference law
     assert m["bulk_u_error"] == pytest.approx(m["bulk_u"] / cfg.flow.measured_u - 1.0)
 

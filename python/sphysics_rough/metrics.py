@@ -90,18 +90,19 @@ def _is_channel(cfg: CaseConfig) -> bool:
 
 
 # -- the metrics -------------------------------------------------------------------------------
-@metric("bulk_u", "bulk_u_measured", "bulk_u_error", "u_star", "u_star_measured")
+@metric("bulk_u", "bulk_u_measured", "bulk_u_error", "u_star", "u_star_measured", "u_star_error")
 def uniform_flow_metrics(ctx: RunContext) -> dict:
     """Bulk velocity over the averaging window, its relative error against Table 3.1's U, and
-    u*_total from the momentum balance (uniform_flow.summary)."""
-    cols = ("bulk_u", "bulk_u_measured", "bulk_u_error", "u_star", "u_star_measured")
+    u*_total from the momentum balance (uniform_flow.summary) with its error against the table."""
+    cols = ("bulk_u", "bulk_u_measured", "bulk_u_error", "u_star", "u_star_measured", "u_star_error")
     if not _is_channel(ctx.config):
         return dict.fromkeys(cols, NAN)
     s = uniform_flow.summary(ctx.config, ctx.diagnostics, average_from=ctx.average_from)
     fl = ctx.config.flow
     return {"bulk_u": s["bulk_u_sim"], "bulk_u_measured": fl.measured_u if fl.measured_u > 0 else NAN,
             "bulk_u_error": s["bulk_u_error"], "u_star": s["u_star_total"],
-            "u_star_measured": fl.measured_u_star if fl.measured_u_star > 0 else NAN}
+            "u_star_measured": fl.measured_u_star if fl.measured_u_star > 0 else NAN,
+            "u_star_error": s["u_star_total"] / fl.measured_u_star - 1.0 if fl.measured_u_star > 0 else NAN}
 
 
 @metric("profile_rmse", "profile_rmse_rel")

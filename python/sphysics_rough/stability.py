@@ -9,10 +9,10 @@ and tools/stability_table.py writes the table of measured outcomes to docs/stabi
 from __future__ import annotations
 
 import math
-import time as _time
 from dataclasses import dataclass, field
 
-from ._binding import SimulationError
+import numpy as np
+
 
 #: The tiny base case: condition 8 (h = 0.1 m, S = 0.002, log-law start) on a short reach.
 BASE_CASE = "condition8"
@@ -132,42 +132,47 @@ def edge_config(edge: Edge):
     return load_case(BASE_CASE, overrides=overrides)
 
 
-def run_edge(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS) -> Outcome:
-    """Runs one edge on one thread and classifies the result."""
-    from .simulation import Simulation
-    t0 = _time.perf_counter()
+def edge_job(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS):
+    """The edge as a job of the study engine: no folder, diagnostics at 8 times, a step cap; a
+    configuration the validation refuses is a job with its error (run_edge calls it rejected)."""
+    from .studies import Job
     try:
-        cfg = edge_config(edge)
-        sim = Simulation(cfg, threads=1)
+        config, error = edge_config(edge).to_dict(), ""
     except ValueError as exc:
-        return Outcome(edge, "rejected", str(exc), wall=_time.perf_counter() - t0)
-    first = sim.record_diagnostics()
+        config, error = {}, str(exc)
+    return Job(label=edge.label, config=config, threads=1, until=run_time, max_steps=max_steps, chunks=8,
+               error=error)
+
+
+def classify(edge: Edge, row: dict) -> Outcome:
+    """The reducer: an engine row (with its diagnostics) -> the edge's outcome."""
+    if row["failure"] == "input":
+        return Outcome(edge, "rejected", row["error"], wall=0.0 if math.isnan(row["wall_s"]) else row["wall_s"])
+    diag = row["diagnostics"]
+    first = diag.iloc[0]
+    cfg = edge_config(edge)
     gmag = math.sqrt(sum(c * c for c in cfg.gravity_vector))
     scale = first["max_speed"] + math.sqrt(gmag * cfg.h_swl)
-    out = Outcome(edge, "stable", particles=sim.n_particles)
-    rows = [first]
+    out = Outcome(edge, "stable", particles=row["particles"], steps=row["steps"], time=row["simulated_s"])
+    out.rho_min, out.rho_max = float(diag.rho_min.min()), float(diag.rho_max.max())
+    out.speed_ratio = float(diag.max_speed.max()) / scale
     status, message = "stable", ""
-    n_chunks = 8
-    try:
-        for k in range(1, n_chunks + 1):
-            sim.advance(run_time * k / n_chunks, max_steps - sim.step)
-            rows.append(sim.record_diagnostics())
-            if sim.step >= max_steps:
-                break
-    except SimulationError as exc:
-        status, message = "blow-up", str(exc)
-    out.steps, out.time = sim.step, sim.time
-    out.rho_min = min(r["rho_min"] for r in rows)
-    out.rho_max = max(r["rho_max"] for r in rows)
-    out.speed_ratio = max(r["max_speed"] for r in rows) / scale
-    if status == "stable":
-        if any(r["n_fluid"] != first["n_fluid"] for r in rows):
-            status, message = "particles lost", "the fluid particle count changed"
-        elif not out.speed_ratio < SPEED_BOUND or not all(math.isfinite(r["kinetic_energy"]) for r in rows):
-            status, message = "unbounded", f"largest speed {out.speed_ratio:.2f} x (u0_max + sqrt(g H))"
+    if row["status"] != "ok":
+        status, message = ("blow-up", row["error"]) if row["failure"] == "simulation" else ("error", row["error"])
+    elif (diag.n_fluid != first["n_fluid"]).any():
+        status, message = "particles lost", "the fluid particle count changed"
+    elif not out.speed_ratio < SPEED_BOUND or not np.all(np.isfinite(diag.kinetic_energy)):
+        status, message = "unbounded", f"largest speed {out.speed_ratio:.2f} x (u0_max + sqrt(g H))"
     out.status, out.message = status, message
-    out.wall = _time.perf_counter() - t0
+    out.wall = row["wall_s"]
     return out
+
+
+def run_edge(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS) -> Outcome:
+    """Runs one edge on one thread (the study engine, in this process) and classifies the result."""
+    from .studies import InlineExecutor, run_study
+    row = run_study([edge_job(edge, run_time, max_steps)], InlineExecutor())[0]
+    return classify(edge, row)
 
 
 def markdown_table(outcomes: list[Outcome]) -> str:

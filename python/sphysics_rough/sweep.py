@@ -43,8 +43,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from . import cli, io, metrics
+from . import cli, io, metrics, studies
 from .case import load_case
+from .studies import available_cores, dask_client, read_result, run_job  # noqa: F401  (the engine's, re-exported)
 from .config import CaseConfig
 
 try:  # Python >= 3.11
@@ -56,7 +57,7 @@ except ModuleNotFoundError:  # pragma: no cover
 ALIASES = {"roughness.cd": "bed.drag_cd", "bed.cd": "bed.drag_cd"}
 SECTIONS = ("geometry", "physics", "time", "bed", "flow")
 TOP_LEVEL = ("name", "description", "dim")
-RESULT_FILE = "result.json"
+RESULT_FILE = studies.RESULT_FILE
 NAN = float("nan")
 
 
@@ -193,166 +194,7 @@ def plan(case: str | CaseConfig | None, grid: dict[str, list], fixed: dict | Non
     return runs
 
 
-# -- one run (executes on a Dask worker) -------------------------------------------------------------
-_CORE_LOCK = threading.Lock()   # the Fortran core is one per process: one run at a time in it
-
-
-def _write_result(run_dir: Path, row: dict) -> None:
-    io.write_json(run_dir / RESULT_FILE, row, indent=1)
-
-
-def run_one(task: dict) -> dict:
-    """Runs one configuration into ``task["run_dir"]`` and returns its result row (also written
-    to result.json). Failures are caught and recorded, never raised."""
-    from ._binding import SimulationError, set_num_threads
-    from .simulation import Simulation
-
-    run_dir = Path(task["run_dir"])
-    row = {"hash": task["hash"], "status": "failed", "error": "", "wall_s": NAN, "particles": 0, "steps": 0,
-           "simulated_s": 0.0, "particle_steps_per_s": NAN}
-    row.update(dict.fromkeys(metrics.metric_columns(), NAN))
-    row["metric_errors"] = ""
-    with _CORE_LOCK:
-        for stale in ("snapshots", "diagnostics.h5", RESULT_FILE):   # a killed earlier attempt
-            p = run_dir / stale
-            if p.is_dir():
-                shutil.rmtree(p)
-            elif p.exists():
-                p.unlink()
-        run_dir.mkdir(parents=True, exist_ok=True)
-        set_num_threads(int(task["threads"]))
-        sim = None
-        t0 = time.perf_counter()
-        try:
-            cfg = CaseConfig.from_dict(task["config"])
-            sim = Simulation(cfg)
-            diag = sim.run(output_dir=run_dir, progress=False)
-            wall = time.perf_counter() - t0
-            row.update(status="ok", wall_s=wall, particle_steps_per_s=sim.n_particles * sim.step / wall)
-            t_end = float(diag.time.iloc[-1])
-            ctx = metrics.RunContext(cfg, run_dir, diag, average_from=task["average_fraction"] * t_end)
-            row.update(metrics.compute_metrics(ctx))
-        except (SimulationError, ValueError) as exc:
-            row.update(error=str(exc), wall_s=time.perf_counter() - t0)
-        except Exception as exc:   # a bug must still leave a row, and not stop the sweep
-            row.update(error=f"{type(exc).__name__}: {exc}", wall_s=time.perf_counter() - t0)
-        if sim is not None:
-            row.update(particles=sim.n_particles, steps=sim.step, simulated_s=sim.time)
-    _write_result(run_dir, row)
-    return row
-
-
-
-# -- Dask -----------------------------------------------------------------------------------------
-def available_cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover
-        return os.cpu_count() or 1
-
-
-@contextlib.contextmanager
-def dask_client(scheduler: str | None = None, workers: int | None = None, threads: int = 1):
-    """A dask.distributed Client: on the cluster at ``scheduler``, or on a new LocalCluster of
-    ``workers`` single-threaded worker processes (default: cores // threads)."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ValueError("sweeps run on Dask, which is an optional extra: pip install "
-                         "'sphysics_rough[sweep]' (tools/setup.sh installs it)") from None
-
-    if scheduler:
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise ValueError(f"scheduler = {scheduler!r}: no Dask scheduler answers there ({exc})") from None
-        try:
-            yield client
-        finally:
-            client.close()
-        return
-    if threads < 1:
-        raise ValueError(f"threads = {threads!r} is out of range: must be >= 1")
-    n = workers if workers is not None else max(1, available_cores() // threads)
-    if n < 1:
-        raise ValueError(f"workers = {n!r} is out of range: must be >= 1")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           env={"OMP_NUM_THREADS": str(threads)})
-    client = Client(cluster)
-    try:
-        yield client
-    finally:
-        client.close()
-        cluster.close()
-
-
-def _fmt_s(s: float) -> str:
-    if not math.isfinite(s):
-        return "?"
-    s = int(round(s))
-    return f"{s // 3600:d}:{s // 60 % 60:02d}:{s % 60:02d}"
-
-
-def _execute(client, tasks: list[dict], on_row, progress: bool) -> None:
-    """Submits the tasks and calls on_row(row) as each finishes (a lost worker gives a failed row)."""
-    from distributed import wait
-
-    futures = {client.submit(run_one, t, key=f"sph-run-{t['hash']}", pure=False, retries=0): t for t in tasks}
-    pending = set(futures)
-    started, finished, failed = time.perf_counter(), 0, 0
-
-    def report():
-        if not progress:
-            return
-        ours = {f.key for f in pending}
-        # tasks handed to a worker, at most one per worker thread actually runs
-        assigned = sum(1 for keys in client.processing().values() for k in keys if k in ours)
-        running = min(assigned, sum(client.nthreads().values()))
-        elapsed = time.perf_counter() - started
-        eta = elapsed / finished * len(pending) if finished else float("nan")
-        print(f"sweep: {finished}/{len(tasks)} done ({failed} failed), {running} running, "
-              f"{len(pending) - running} queued; elapsed {_fmt_s(elapsed)}, ETA {_fmt_s(eta)}",
-              file=sys.stderr, flush=True)
-
-    report()
-    while pending:
-        try:
-            done, _ = wait(list(pending), timeout=10, return_when="FIRST_COMPLETED")
-        except TimeoutError:
-            report()
-            continue
-        for fut in done:
-            pending.discard(fut)
-            task = futures[fut]
-            try:
-                row = fut.result()
-            except Exception as exc:   # the worker process died (e.g. a crash in the core)
-                row = _failed_row(task, f"worker lost: {type(exc).__name__}: {exc}")
-                _write_result(Path(task["run_dir"]), row)
-            finished += 1
-            failed += row["status"] != "ok"
-            on_row(row)
-            fut.release()
-        report()
-
-
-def _failed_row(task: dict, error: str) -> dict:
-    row = {"hash": task["hash"], "status": "failed", "error": error, "wall_s": NAN, "particles": 0,
-           "steps": 0, "simulated_s": 0.0, "particle_steps_per_s": NAN}
-    row.update(dict.fromkeys(metrics.metric_columns(), NAN))
-    row["metric_errors"] = ""
-    return row
-
-
-# -- the sweep --------------------------------------------------------------------------------------
-def read_result(run_dir: Path) -> dict | None:
-    p = Path(run_dir) / RESULT_FILE
-    if not p.is_file():
-        return None
-    try:
-        return json.loads(p.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None   # unreadable: run it again
+# -- the engine (sphysics_rough.studies) runs each point: here only the plan and the table --------
 
 
 def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict | None = None,
@@ -382,47 +224,37 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     runs_dir = out / "runs"
     runs_dir.mkdir(parents=True, exist_ok=True)
     param_names = list(dict.fromkeys(k for r in runs for k in r.params))
+    jobs = [studies.Job(label=r.hash, hash=r.hash, config=_run_dict(r.config), run_dir=str(runs_dir / r.hash),
+                        threads=threads, average_fraction=average_fraction, error=r.error) for r in runs]
+    for r, job in zip(runs, jobs):
+        if r.error:   # what the invalid point was, beside its failed row
+            Path(job.run_dir).mkdir(parents=True, exist_ok=True)
+            io.write_json(Path(job.run_dir) / "case.json", r.config, indent=1)
     rows: dict[str, dict] = {}
-    tasks = []
-    for r in runs:
-        run_dir = runs_dir / r.hash
-        if r.error:
-            result = read_result(run_dir)
-            if result is None or retry_failed:
-                result = _failed_row({"hash": r.hash}, r.error)
-                run_dir.mkdir(parents=True, exist_ok=True)
-                io.write_json(run_dir / "case.json", r.config, indent=1)
-                _write_result(run_dir, result)
-            rows[r.hash] = result
-            continue
-        result = read_result(run_dir)
-        if result is not None and (result["status"] == "ok" or not retry_failed):
-            rows[r.hash] = result
-            continue
-        rows[r.hash] = {"hash": r.hash, "status": "pending", "error": ""}
-        tasks.append({"hash": r.hash, "config": _run_dict(r.config), "run_dir": str(run_dir), "threads": threads,
-                      "average_fraction": average_fraction})
+    # a recorded row stands if it succeeded, or failed and the sweep does not retry failures
+    accepted = (lambda job, row: row.get("status") == "ok" or not retry_failed)
+    todo = {job.hash for job in jobs if (row := studies.read_result(job.run_dir)) is None or not accepted(job, row)}
 
     def write_table():
         frame = results_frame(runs, rows, param_names, run_dir_root=runs_dir)
         write_table_files(frame, out / table)
         return frame
 
+    def on_row(job, row):
+        rows[job.hash] = row
+        if job.hash in todo:
+            write_table()
+
+    for h in todo:
+        rows[h] = {"hash": h, "status": "pending", "error": ""}
     write_table()
     if progress:
         invalid = sum(1 for r in runs if r.error)
-        print(f"sweep: {len(runs)} runs: {len(tasks)} to run, {len(runs) - len(tasks) - invalid} already "
-              f"recorded, {invalid} invalid -> {out}", file=sys.stderr, flush=True)
-    if tasks:
-        def on_row(row):
-            rows[row["hash"]] = row
-            write_table()
-        if client is not None:
-            _execute(client, tasks, on_row, progress)
-        else:
-            n_workers = workers if workers is not None else min(len(tasks), max(1, available_cores() // threads))
-            with dask_client(scheduler, n_workers, threads) as c:
-                _execute(c, tasks, on_row, progress)
+        print(f"sweep: {len(runs)} runs: {len(todo)} to run, {len(runs) - len(todo)} already "
+              f"recorded ({invalid} invalid) -> {out}", file=sys.stderr, flush=True)
+    studies.run_study(jobs, studies.DaskExecutor(client, scheduler, workers, threads, name="sweep"),
+                      done=accepted, on_row=on_row, progress=progress)
+    tasks = [h for h in todo if not next(j for j in jobs if j.hash == h).error]
     frame = write_table()
     frame.attrs["submitted"] = len(tasks)
     if figures:

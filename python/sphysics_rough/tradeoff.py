@@ -8,7 +8,9 @@ simulated time and tabulates what each costs and how close it gets to the flume 
 The matrix is the Cartesian product of the lists given. Every run is its own subprocess on one
 OpenMP thread, one after the other, so wall times compare and peak memory is the run's own.
 Results are kept per run (OUT/runs/LABEL/result.json): a run already done is not repeated, so
-further matrices can be added to the same study. After the runs the tool writes
+further matrices can be added to the same study. The runs go through the study engine
+(sphysics_rough.studies: SubprocessExecutor) and are measured by the metric registry
+(sphysics_rough.metrics), as every other study's. After the runs the tool writes
 
 - ``OUT/tradeoff.csv`` and ``OUT/tradeoff.md``: per run the particle count, steps, wall and CPU
   time (the cost axis: on a shared machine the CPU time of a one-thread run varies much less
@@ -26,17 +28,14 @@ import itertools
 import json
 import math
 import os
-import resource
-import subprocess
 import sys
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from . import cli, io
+from . import cli, io, studies
 
 #: two successive spacings whose bulk velocities differ by less than this are converged
 CONVERGED = 0.02
@@ -71,66 +70,25 @@ def config_for(case: str, choice: Choice, until: float, output_every: float):
     return load_case(case, dim=None if choice.dim == base.dim else choice.dim, overrides=overrides)
 
 
-def metrics(run_dir: Path, cfg, diag: pd.DataFrame, average_from: float) -> dict:
-    """Accuracy against Table 3.1 and the rough log law (sphysics_rough.uniform_flow)."""
-    from . import uniform_flow
-    fl = cfg.flow
-    summ = uniform_flow.summary(cfg, diag, average_from=average_from)
-    prof = uniform_flow.mean_velocity_profile(run_dir, cfg, t_from=average_from)
-    sel = (prof.y > 0) & (prof.y <= cfg.geometry.fill_depth)
-    ref = uniform_flow.rough_log_law(prof.y[sel], fl.measured_u_star, fl.measured_ks)
-    rmse = float(np.sqrt(np.mean((prof.u[sel].to_numpy() - ref) ** 2))) if sel.any() else math.nan
-    return {"bulk_u": summ["bulk_u_sim"], "bulk_u_measured": fl.measured_u,
-            "bulk_u_error": summ["bulk_u_error"], "profile_rmse": rmse,
-            "profile_rmse_rel": rmse / fl.measured_u if fl.measured_u > 0 else math.nan,
-            "u_star_total": summ["u_star_total"], "u_star_measured": fl.measured_u_star,
-            "u_star_error": summ["u_star_total"] / fl.measured_u_star - 1.0 if fl.measured_u_star > 0 else math.nan}
-
-
-def run_one(case: str, choice: Choice, until: float, output_every: float, run_dir: Path) -> dict:
-    """One run in this process (called in the subprocess): simulate, measure, evaluate."""
-    from .simulation import Simulation
+def job_for(case: str, choice: Choice, until: float, output_every: float, out: Path) -> studies.Job:
+    """One point of the matrix as a job of the study engine (its metrics: the registry's)."""
     cfg = config_for(case, choice, until, output_every)
-    sim = Simulation(cfg, threads=1)
-    t0, cpu0 = time.perf_counter(), time.process_time()
-    status = "ok"
-    try:
-        diag = sim.run(until=until, output_every=output_every, output_dir=run_dir / "sim", progress=False)
-    except Exception as exc:    # a blow-up is a result of the study, not a failure of the tool
-        status, diag = f"failed: {exc}", sim.diagnostics()
-    wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-    row = {"case": case, **asdict(choice), "label": choice.label, "model": choice.model, "status": status,
-           "until": until, "particles": sim.n_particles, "fluid": sim.initial.n_fluid, "steps": sim.step,
-           "simulated_s": sim.time, "wall_s": wall, "cpu_s": cpu,
-           "particle_steps_per_s": sim.n_particles * sim.step / cpu,
-           "peak_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}
-    if status == "ok":
-        row.update(metrics(run_dir / "sim", cfg, diag, average_from=0.5 * until))
-    return row
+    return studies.Job(label=choice.label, config=cfg.to_dict(), run_dir=str(out / "runs" / choice.label),
+                       threads=1, until=until, output_every=output_every, average_fraction=0.5,
+                       columns={"case": case, **asdict(choice), "model": choice.model})
 
 
 def run_matrix(case: str, choices: list[Choice], until: float, output_every: float, out: Path,
                verbose: bool = True) -> pd.DataFrame:
-    """Runs every choice not done yet in its own subprocess, then collects all results in ``out``."""
-    for k, choice in enumerate(choices, 1):
-        run_dir = out / "runs" / choice.label
-        result = run_dir / "result.json"
-        if result.is_file() and json.loads(result.read_text())["until"] == until:
-            if verbose:
-                print(f"[{k}/{len(choices)}] {choice.label}: done before, kept")
-            continue
-        spec = json.dumps({"case": case, "choice": asdict(choice), "until": until, "output_every": output_every})
-        env = dict(os.environ, OMP_NUM_THREADS="1", MPLBACKEND="Agg")
-        if verbose:
-            print(f"[{k}/{len(choices)}] {choice.label} ...", flush=True)
-        proc = subprocess.run([sys.executable, "-m", "sphysics_rough.tradeoff", "--run-one", spec, str(run_dir)],
-                              env=env, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"run {choice.label} failed:\n{proc.stderr[-2000:]}")
-        if verbose:
-            r = json.loads(result.read_text())
-            print(f"    wall {r['wall_s']:.1f} s, CPU {r['cpu_s']:.1f} s, U error {100 * r.get('bulk_u_error', math.nan):+.1f} %, "
-                  f"status {r['status']}", flush=True)
+    """Runs every choice not done yet (to the same ``until``), each in its own one-thread
+    process (timings and peak memory per run), then collects all results in ``out``."""
+    jobs = [job_for(case, choice, until, output_every, out) for choice in choices]
+    if verbose:
+        for job in jobs:
+            if (row := studies.read_result(job.run_dir)) is not None and row.get("until") == until:
+                print(f"{job.label}: done before, kept")
+    studies.run_study(jobs, studies.SubprocessExecutor(), done=lambda job, row: row.get("until") == until,
+                      progress=verbose)
     return collect(out)
 
 
@@ -138,11 +96,13 @@ def collect(out: Path) -> pd.DataFrame:
     rows = [json.loads(p.read_text()) for p in sorted((out / "runs").glob("*/result.json"))]
     table = pd.DataFrame(rows)
     for col in table.columns:   # strict JSON stores a missing number as null: back to NaN
-        if col not in ("status", "model", "case", "kernel", "closure", "bed", "label", "error"):
+        if col not in ("status", "model", "case", "kernel", "closure", "bed", "label", "error", "error_type",
+                       "metric_errors", "hash"):
             converted = pd.to_numeric(table[col], errors="coerce")
             if converted.notna().sum() == table[col].notna().sum():
                 table[col] = converted.astype(float) if converted.dtype == object else converted
     if len(table):
+        table["particle_steps_per_cpu_s"] = table.particles * table.steps / table.cpu_s
         table = table.sort_values(["model", "dx"], ascending=[True, False]).reset_index(drop=True)
         table["u_change_on_refinement"] = refinement_change(table)
     return table
@@ -195,7 +155,7 @@ def pareto_front(cost: np.ndarray, error: np.ndarray) -> np.ndarray:
 def markdown(table: pd.DataFrame) -> str:
     cols = [("label", "run", "{}"), ("particles", "particles", "{:d}"), ("steps", "steps", "{:d}"),
             ("wall_s", "wall [s]", "{:.1f}"), ("cpu_s", "CPU [s]", "{:.1f}"),
-            ("particle_steps_per_s", "M particle-steps/CPU-s", "{:.2f}"),
+            ("particle_steps_per_cpu_s", "M particle-steps/CPU-s", "{:.2f}"),
             ("peak_rss_mb", "peak RSS [MB]", "{:.0f}"), ("bulk_u", "U [m/s]", "{:.4f}"),
             ("bulk_u_error", "U error", "{:+.1%}"), ("u_change_on_refinement", "U change on refinement", "{:+.1%}"),
             ("profile_rmse", "profile RMSE [m/s]", "{:.4f}"), ("u_star_error", "u* error", "{:+.1%}"),
@@ -205,7 +165,7 @@ def markdown(table: pd.DataFrame) -> str:
         cells = []
         for key, _, fmt in cols:
             v = r.get(key, math.nan)
-            if key == "particle_steps_per_s":
+            if key == "particle_steps_per_cpu_s":
                 v = v / 1e6
             if isinstance(v, float) and math.isnan(v):
                 cells.append("")
@@ -262,11 +222,6 @@ def write_report(table: pd.DataFrame, out: Path) -> list[Path]:
 
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
-    if argv and argv[0] == "--run-one":     # the subprocess of one run
-        spec, run_dir = json.loads(argv[1]), Path(argv[2])
-        row = run_one(spec["case"], Choice(**spec["choice"]), spec["until"], spec["output_every"], run_dir)
-        io.write_json(run_dir / "result.json", row)
-        return 0
     ap = argparse.ArgumentParser(prog="python -m sphysics_rough.tradeoff",
                                  description="Speed against accuracy: runs the Cartesian product of the model "
                                              "choices given, each its own one-thread subprocess, and writes "
