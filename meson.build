@@ -30,7 +30,7 @@ endforeach
 # the specialised loop routines (dimension x kernel x pair physics) from the axes in
 # fortran/specialisations.toml and the loop bodies, one submodule per parent module. The tables
 # and bodies are inputs, so editing one regenerates and recompiles what follows from it.
-option_table = files('python/sphysics_rough/core_options.toml')
+option_table = files('python/sphysics_rough/model/core_options.toml')
 loop_bodies = files(
   'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
   'fortran/sph_list_build_body.inc', 'fortran/sph_kernel_shape_body.inc', 'fortran/sph_kernel_eval.inc',
@@ -75,9 +75,9 @@ endforeach
 
 f90wrap_out = custom_target('f90wrap',
   input: wrapped_src,
-  output: shim_names + ['core.py'],
+  output: shim_names + ['_fortran.py'],
   command: [py, files('tools/run_f90wrap.py'), '@OUTDIR@', '@OUTPUT@', '--',
-            '-m', 'core', '-k', files('fortran/kind_map'),
+            '-m', '_fortran', '-k', files('fortran/kind_map'),
             '--f90-mod-name', 'sphysics_rough._core',
             '--auto-raise-error', 'ierr,errmsg',
             '--skip-types', 'kernel_t', 'grid_t', 'eos_t', 'pair_params_t', 'roughness_t', 'probes_t',
@@ -111,42 +111,66 @@ py.extension_module('_core',
   subdir: 'sphysics_rough',
   install: true)
 
+# the package, one install per layer subpackage (docs/architecture.md)
 py.install_sources(
   'python/sphysics_rough/__init__.py',
   'python/sphysics_rough/__main__.py',
-  'python/sphysics_rough/config.py',
-  'python/sphysics_rough/geometry.py',
-  'python/sphysics_rough/simulation.py',
-  'python/sphysics_rough/io.py',
-  'python/sphysics_rough/interpolate.py',
-  'python/sphysics_rough/roughness.py',
-  'python/sphysics_rough/uniform_flow.py',
-  'python/sphysics_rough/plotting.py',
   'python/sphysics_rough/case.py',
-  'python/sphysics_rough/_binding.py',
-  'python/sphysics_rough/legacy.py',
-  'python/sphysics_rough/profiles.py',
-  'python/sphysics_rough/upstream_compare.py',
-  'python/sphysics_rough/checkpoint.py',
-  'python/sphysics_rough/stability.py',
-  'python/sphysics_rough/tradeoff.py',
-  'python/sphysics_rough/probes.py',
-  'python/sphysics_rough/analysis.py',
-  'python/sphysics_rough/reference.py',
-  'python/sphysics_rough/report.py',
-  'python/sphysics_rough/metrics.py',
-  'python/sphysics_rough/sweep.py',
-  'python/sphysics_rough/calibrate.py',
-  'python/sphysics_rough/export.py',
   'python/sphysics_rough/cli.py',
-  'python/sphysics_rough/resources.py',
-  'python/sphysics_rough/errors.py',
   'python/sphysics_rough/command.py',
-  'python/sphysics_rough/core_schema.py',
-  'python/sphysics_rough/probe_kinds.py',
-  'python/sphysics_rough/studies.py',
-  'python/sphysics_rough/core_options.toml',
+  'python/sphysics_rough/errors.py',
+  'python/sphysics_rough/version.py',
   subdir: 'sphysics_rough')
+
+py.install_sources(
+  'python/sphysics_rough/model/__init__.py',
+  'python/sphysics_rough/model/axes.py',
+  'python/sphysics_rough/model/cases.py',
+  'python/sphysics_rough/model/config.py',
+  'python/sphysics_rough/model/core_options.toml',
+  'python/sphysics_rough/model/core_schema.py',
+  'python/sphysics_rough/model/geometry.py',
+  'python/sphysics_rough/model/probe_kinds.py',
+  'python/sphysics_rough/model/profiles.py',
+  'python/sphysics_rough/model/roughness.py',
+  subdir: 'sphysics_rough/model')
+
+py.install_sources(
+  'python/sphysics_rough/core/__init__.py',
+  'python/sphysics_rough/core/_binding.py',
+  'python/sphysics_rough/core/checkpoint.py',
+  'python/sphysics_rough/core/export.py',
+  'python/sphysics_rough/core/io.py',
+  'python/sphysics_rough/core/probes.py',
+  'python/sphysics_rough/core/resources.py',
+  'python/sphysics_rough/core/simulation.py',
+  subdir: 'sphysics_rough/core')
+
+py.install_sources(
+  'python/sphysics_rough/instruments/__init__.py',
+  'python/sphysics_rough/instruments/analysis.py',
+  'python/sphysics_rough/instruments/interpolate.py',
+  'python/sphysics_rough/instruments/metrics.py',
+  'python/sphysics_rough/instruments/plotting.py',
+  'python/sphysics_rough/instruments/reference.py',
+  'python/sphysics_rough/instruments/report.py',
+  'python/sphysics_rough/instruments/uniform_flow.py',
+  subdir: 'sphysics_rough/instruments')
+
+py.install_sources(
+  'python/sphysics_rough/studies/__init__.py',
+  'python/sphysics_rough/studies/calibrate.py',
+  'python/sphysics_rough/studies/engine.py',
+  'python/sphysics_rough/studies/stability.py',
+  'python/sphysics_rough/studies/sweep.py',
+  'python/sphysics_rough/studies/tradeoff.py',
+  subdir: 'sphysics_rough/studies')
+
+py.install_sources(
+  'python/sphysics_rough/legacy/__init__.py',
+  'python/sphysics_rough/legacy/compare.py',
+  'python/sphysics_rough/legacy/upstream.py',
+  subdir: 'sphysics_rough/legacy')
 
 install_subdir('cases', install_dir: py.get_install_dir() / 'sphysics_rough')
 install_subdir('data', install_dir: py.get_install_dir() / 'sphysics_rough')

@@ -14,10 +14,11 @@ from pathlib import Path
 import numpy as np
 
 import sphysics_rough as sr
-from sphysics_rough import io, uniform_flow
 from sphysics_rough.case import load_case
-from sphysics_rough.plotting import subplots
-from sphysics_rough.reference import rough_log_law
+from sphysics_rough.core import io
+from sphysics_rough.instruments import uniform_flow
+from sphysics_rough.instruments.plotting import subplots
+from sphysics_rough.instruments.reference import rough_log_law
 
 
 def main(argv=None) -> int:

@@ -1,5 +1,5 @@
   ! The checks between options (hand-written; every option's own range and choices are checked
-  ! by the generated options_check_fields, from python/sphysics_rough/core_options.toml). Included
+  ! by the generated options_check_fields, from python/sphysics_rough/model/core_options.toml). Included
   ! in the generated sph_options module by tools/gen_options.py.
 
   !> The rules that relate options to each other; ierr /= 0 and a message naming the first broken one.

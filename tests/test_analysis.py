@@ -6,8 +6,8 @@ from statistics import NormalDist
 import numpy as np
 import pytest
 
-from sphysics_rough import analysis, reference
-from sphysics_rough.probes import ProbeData
+from sphysics_rough.instruments import analysis, reference
+from sphysics_rough.core.probes import ProbeData
 
 
 def _probe_data(time, positions, u, w, eta=None, wave_positions=None):
@@ -175,7 +175,7 @@ def test_table_3_1_rows_against_the_rough_log_law():
     match both their U and their log law; docs/three-d.md (the 2D profile shape). This pins the
     mapping: heights above the datum, ks and h in metres, U the depth mean."""
     from sphysics_rough.case import load_case
-    from sphysics_rough.reference import rough_log_law
+    from sphysics_rough.instruments.reference import rough_log_law
 
     def implied(cond):
         cfg = load_case(f"condition{cond}")

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough._binding import CoreSolver
+from sphysics_rough.core._binding import CoreSolver
 
 
 @pytest.fixture
@@ -84,7 +84,7 @@ def test_error_stop_is_unreachable_from_python():
     # a run with a bad particle must raise, never kill the interpreter: check in a subprocess
     code = (
         "import sphysics_rough as sr\n"
-        "from sphysics_rough._binding import CoreSolver\n"
+        "from sphysics_rough.core._binding import CoreSolver\n"
         "c = CoreSolver(); c.resize(2, 3)\n"
         "try:\n    c.setup()\nexcept ValueError as e:\n    print('raised', e)\n"
         "print('alive')\n")

@@ -2,7 +2,7 @@
 boolean, a count an integer, any description survives case.toml, and a name names a folder."""
 import pytest
 
-from sphysics_rough.config import CaseConfig
+from sphysics_rough.model.config import CaseConfig
 
 
 def base():

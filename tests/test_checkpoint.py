@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import checkpoint, io, probes
+from sphysics_rough.core import checkpoint, io, probes, simulation
 from sphysics_rough.case import load_case
 
 # columns that measure the machine, not the flow
@@ -95,7 +95,7 @@ def test_resume_from_half_way_is_bitwise_identical(label, tmp_path):
     assert 0 < half.step < whole.step
     if cfg.probes.defined:   # `half` still holds its probes.h5: the resumed run continues it all the same
         assert 0 < len(half.probes.data().time) < len(whole.probes.data().time)
-    resumed, schedule = checkpoint.resume(tmp_path / "split", threads=1)
+    resumed, schedule = simulation.resume(tmp_path / "split", threads=1)
     assert resumed.step == half.step and schedule.until == t_end / 2
     resumed.run(until=t_end, output_every=every, output_dir=tmp_path / "split", progress=False)
     assert_same_arrays(whole, resumed)
@@ -193,12 +193,12 @@ def test_probe_file_is_cut_back_to_the_checkpoint(tmp_path):
 
 def test_resume_rejects_a_changed_case_and_a_missing_checkpoint(tmp_path):
     with pytest.raises(ValueError, match="no checkpoint"):
-        checkpoint.resume(tmp_path)
+        simulation.resume(tmp_path)
     cfg = load_case("still_water", quick=True)
     sim = sr.Simulation(cfg, threads=1)
     sim.run(until=0.01, output_every=0.01, output_dir=tmp_path, progress=False)
     with pytest.raises(ValueError, match="cannot change geometry.dx"):
-        checkpoint.resume(tmp_path, overrides={"geometry.dx": 0.05})
+        simulation.resume(tmp_path, overrides={"geometry.dx": 0.05})
     other = sr.Simulation(cfg.with_overrides({"physics.alpha": 0.2}), threads=1)
     with pytest.raises(ValueError, match="different case configuration"):
         checkpoint.restore(other, checkpoint.read_checkpoint(checkpoint.checkpoint_path(tmp_path)))

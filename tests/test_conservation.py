@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough.geometry import FLUID, ParticleSet
+from sphysics_rough.model.geometry import FLUID, ParticleSet
 
 
 @pytest.mark.parametrize("viscosity", ["artificial", "laminar"])

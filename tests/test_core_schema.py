@@ -7,9 +7,9 @@ from pathlib import Path
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import config as config_mod
-from sphysics_rough import core_schema, geometry
-from sphysics_rough._binding import CoreSolver
+from sphysics_rough.model import config as config_mod
+from sphysics_rough.model import core_schema, geometry
+from sphysics_rough.core._binding import CoreSolver
 from sphysics_rough.case import load_case
 from sphysics_rough.errors import ConfigError
 
@@ -33,7 +33,7 @@ def _fresh_core(cfg, values):
 @pytest.fixture(scope="module")
 def dambreak():
     cfg = load_case("dambreak", quick=True)
-    return cfg, cfg.core_options()
+    return cfg, cfg.core_options(geometry.generate(cfg))
 
 
 def test_the_core_type_has_exactly_the_table_options_with_their_defaults():
@@ -124,23 +124,23 @@ def test_the_configuration_refuses_just_above_a_table_bound():
 
 def test_derived_values_follow_the_case():
     cfg = load_case("condition8", quick=True)
-    v = cfg.core_options()
+    v = cfg.core_options(geometry.generate(cfg))
     assert v["h"] == cfg.h and v["c0"] == cfg.c0 and v["sps_datum"] == cfg.datum
     assert v["viscosity"] == core_schema.codes("viscosity")[cfg.physics.viscosity]
     assert v["drag_cd"] == cfg.bed.drag_cd > 0
     assert v["gravity"][:2] == cfg.gravity_vector and v["gravity"][2] == 0.0
     assert v["periodic"] == [1, 0, 0]
     flat = cfg.with_overrides({"bed.type": "spheres"})
-    assert flat.core_options()["drag_cd"] == 0.0       # no drag layer: no drag, whatever bed.drag_cd says
+    assert flat.core_options(geometry.generate(flat))["drag_cd"] == 0.0       # no drag layer: no drag, whatever bed.drag_cd says
     assert v["sps_wall_y_lo"] == -sys.float_info.max   # 2D: no side walls
 
 
 def test_a_profile_sets_its_options_and_the_core_table_overrides_them():
     cfg = load_case("dambreak", quick=True).with_overrides({"physics.profile": "sphysics-2.2"})
-    v = cfg.core_options()
+    v = cfg.core_options(geometry.generate(cfg))
     assert v["kernel_upstream_constants"] == 1 and v["wall_no_slip"] == 0
     over = cfg.with_overrides({"core.wall_no_slip": 1, "core.h": 1.2 * cfg.h})
-    v2 = over.core_options()
+    v2 = over.core_options(geometry.generate(over))
     assert v2["wall_no_slip"] == 1 and v2["h"] == 1.2 * cfg.h and v2["kernel_upstream_constants"] == 1
 
 
@@ -152,7 +152,7 @@ def test_core_overrides_are_checked_and_named():
         cfg.with_overrides({"core.shepard_interval": 2.5})
     with pytest.raises(ConfigError, match=r"core.h = .* out of range: must be in \[0.5 dx, 3 dx\]|"
                                           r"core.h = .* out of range: must be in \[[0-9.e-]+, [0-9.e-]+\] m"):
-        cfg.with_overrides({"core.h": 10 * cfg.geometry.dx}).core_options()
+        (bad := cfg.with_overrides({"core.h": 10 * cfg.geometry.dx})).core_options(geometry.generate(bad))
 
 
 def test_core_overrides_are_stored_in_the_case_toml_and_read_back(tmp_path):
@@ -163,7 +163,7 @@ def test_core_overrides_are_stored_in_the_case_toml_and_read_back(tmp_path):
     path.write_text(sim.config.to_toml())
     back = config_mod.CaseConfig.from_toml(path)
     assert back.core == sim.config.core
-    assert back.core_options()["h"] == 1.1 * cfg.h
+    assert back.core_options(geometry.generate(back))["h"] == 1.1 * cfg.h
 
 
 def test_the_kernel_axis_of_the_specialisations_is_the_kernel_option():

@@ -15,9 +15,11 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphysics_rough import analysis, cli, export, io, report, uniform_flow
+from sphysics_rough.instruments import analysis, report, uniform_flow
+from sphysics_rough import cli
+from sphysics_rough.core import export, io
 from sphysics_rough.case import load_case, main as case_main
-from sphysics_rough.probes import ProbeData
+from sphysics_rough.core.probes import ProbeData
 
 xr = pytest.importorskip("xarray")
 pytest.importorskip("h5netcdf")
@@ -200,7 +202,8 @@ def test_sweep_values_split_like_a_toml_array():
         cli.parse_value("[1, 2")
 
 
-@pytest.mark.parametrize("module", ["case", "report", "export", "sweep", "calibrate", "tradeoff"])
+@pytest.mark.parametrize("module", ["case", "instruments.report", "core.export", "studies.sweep", "studies.calibrate",
+                                    "studies.tradeoff", "studies.stability"])
 def test_every_entry_point_has_version(module, capsys):
     mod = __import__(f"sphysics_rough.{module}", fromlist=["main"])
     with pytest.raises(SystemExit) as exc:
@@ -235,8 +238,8 @@ def test_tools_parse_their_arguments():
 
 def test_importing_the_package_leaves_the_matplotlib_backend_alone():
     code = ("import matplotlib, sys; matplotlib.use('svg');"
-            "import sphysics_rough, sphysics_rough.plotting, sphysics_rough.report, sphysics_rough.case,"
-            " sphysics_rough.sweep, sphysics_rough.tradeoff, sphysics_rough.calibrate;"
+            "import sphysics_rough, sphysics_rough.instruments.plotting, sphysics_rough.instruments.report, sphysics_rough.case,"
+            " sphysics_rough.studies.sweep, sphysics_rough.studies.tradeoff, sphysics_rough.studies.calibrate;"
             "print(matplotlib.get_backend(), 'matplotlib.pyplot' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert out.stdout.split() == ["svg", "False"], out.stderr[-500:]
@@ -244,7 +247,7 @@ def test_importing_the_package_leaves_the_matplotlib_backend_alone():
 
 def test_probe_file_truncation_keeps_labels(c8_run, tmp_path):
     import shutil
-    from sphysics_rough.probes import truncate_after
+    from sphysics_rough.core.probes import truncate_after
     src, _ = c8_run
     dst = tmp_path / "probes.h5"
     shutil.copy(src / "probes.h5", dst)
@@ -290,7 +293,7 @@ def test_set_numbers_beyond_toml(text, value):
 
 
 def test_resume_of_a_run_from_before_the_side_wall_limit_keeps_its_physics():
-    from sphysics_rough import checkpoint
+    from sphysics_rough.core import checkpoint
     cfg = load_case("condition8", dim=3)
     old_toml = cfg.to_toml().replace("sps_side_walls = true\n", "")
     assert checkpoint.config_of({"case_toml": old_toml}).physics.sps_side_walls is False

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import export, io
+from sphysics_rough.core import export, io
 from sphysics_rough.case import load_case
 
 
@@ -59,6 +59,6 @@ def test_xdmf_points_into_the_snapshots(case, tmp_path):
 
 
 def test_export_command_for_an_old_run_and_a_folder_without_snapshots(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "sphysics_rough.export", str(tmp_path)], capture_output=True,
+    proc = subprocess.run([sys.executable, "-m", "sphysics_rough.core.export", str(tmp_path)], capture_output=True,
                           text=True, timeout=120)
     assert proc.returncode == 2 and "has no snapshots" in proc.stderr

@@ -1,11 +1,11 @@
-"""Stability at the extremes: every edge of sphysics_rough.stability.EDGES either completes
+"""Stability at the extremes: every edge of sphysics_rough.studies.stability.EDGES either completes
 (density inside its window, no particle lost, bounded kinetic energy) or is rejected before it
 starts with a message naming the limit, and the test asserts which of the two it is."""
 import math
 
 import pytest
 
-from sphysics_rough import stability
+from sphysics_rough.studies import stability
 
 pytestmark = pytest.mark.extremes
 

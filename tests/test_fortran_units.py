@@ -38,7 +38,7 @@ def test_fortran_units_through_meson():
 def test_kernel_normalisation_compiled_directly(tmp_path):
     # the options module and the kernels' specialised routines are generated, as in the meson build
     subprocess.run([sys.executable, str(REPO / "tools" / "gen_core.py"),
-                    str(REPO / "python" / "sphysics_rough" / "core_options.toml"),
+                    str(REPO / "python" / "sphysics_rough" / "model" / "core_options.toml"),
                     str(REPO / "fortran" / "sph_options_relations.inc"),
                     str(REPO / "fortran" / "specialisations.toml"), str(tmp_path), "sph_options.f90"], check=True)
     sources = ([str(REPO / "fortran" / "sph_kinds.f90"), str(tmp_path / "sph_options.f90"),

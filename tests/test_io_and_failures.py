@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import io
+from sphysics_rough.core import io
 from sphysics_rough.case import load_case, main
 
 

@@ -10,7 +10,7 @@ import pytest
 
 from sphysics_rough import legacy
 from sphysics_rough.case import load_case
-from sphysics_rough.geometry import generate
+from sphysics_rough.model.geometry import generate
 
 DATA = Path(__file__).resolve().parent / "regression" / "data"
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough.geometry import ParticleSet
+from sphysics_rough.model.geometry import ParticleSet
 
 RHO0, C0 = 1000.0, 20.0
 B = C0 * C0 * RHO0 / 7.0

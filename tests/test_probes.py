@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import geometry
+from sphysics_rough.model import geometry
 from sphysics_rough.case import load_case
-from sphysics_rough.config import CaseConfig
-from sphysics_rough.probes import read_probes
+from sphysics_rough.model.config import CaseConfig
+from sphysics_rough.core.probes import read_probes
 
 
 def _still_water(**probes):
@@ -172,7 +172,7 @@ def test_probe_outside_domain_is_refused():
 
 def test_report_command_writes_figures_and_table(tmp_path):
     """A short rough-channel run with its default probes, then the report command."""
-    from sphysics_rough import report
+    from sphysics_rough.instruments import report
     from sphysics_rough.case import main
     run = tmp_path / "c8"
     assert main(["condition8", "--quick", "--until", "0.3", "--output-every", "0.1", "--out", str(run),

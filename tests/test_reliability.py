@@ -27,9 +27,12 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import checkpoint, io, legacy, probes, report, sweep
+from sphysics_rough.core import checkpoint, io, probes
+from sphysics_rough import legacy
+from sphysics_rough.instruments import report
+from sphysics_rough.studies import sweep
 from sphysics_rough.case import load_case, main as case_main
-from sphysics_rough.config import CaseConfig
+from sphysics_rough.model.config import CaseConfig
 
 pytestmark = pytest.mark.reliability
 
@@ -375,7 +378,7 @@ def test_reader_report_on_a_truncated_probe_file_does_not_hang(tmp_path):
     data = (run / "probes.h5").read_bytes()
     (run / "probes.h5").write_bytes(data[: len(data) // 2])
     t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "sphysics_rough.report", str(run)], capture_output=True, text=True,
+    proc = subprocess.run([sys.executable, "-m", "sphysics_rough.instruments.report", str(run)], capture_output=True, text=True,
                           timeout=120)
     assert time.perf_counter() - t0 < 60
     assert proc.returncode == 2 and "probes.h5" in proc.stderr and "Traceback" not in proc.stderr
@@ -398,7 +401,7 @@ def test_reader_legacy_missing_ipart(tmp_path):
 
 
 def test_reader_export_without_snapshots(tmp_path, capsys):
-    from sphysics_rough import export
+    from sphysics_rough.core import export
     assert export.main([str(tmp_path)]) == 2
     assert "has no snapshots" in capsys.readouterr().err
 
@@ -453,7 +456,7 @@ def test_api_view_outlives_its_simulation():
 
 def test_api_second_run_into_a_locked_folder(tmp_path):
     run = tmp_path / "run"
-    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from sphysics_rough import io\n"
+    holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from sphysics_rough.core import io\n"
                                f"with io.run_lock({str(run)!r}):\n    print('held', flush=True); time.sleep(60)"],
                               stdout=subprocess.PIPE, text=True)
     try:

@@ -7,9 +7,9 @@ import pandas as pd
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import roughness
+from sphysics_rough.model import roughness
 from sphysics_rough.case import available_cases, load_case
-from sphysics_rough.geometry import FLUID, ParticleSet
+from sphysics_rough.model.geometry import FLUID, ParticleSet
 
 
 # -- drag term -------------------------------------------------------------------------------
@@ -243,7 +243,7 @@ def test_particle_shifting_regularises_a_disordered_channel():
 def test_steadiness_detection_of_a_settling_flow_with_noise(every):
     # U(t) = U_inf + 0.05 exp(-t / 4 s) with 1 mm/s sample noise: the relative drift over 2 s
     # falls below 1 % at t = 4 ln(0.05 (exp(0.5) - 1) / (0.01 * 0.43)) = 8.1 s (noise delays it)
-    from sphysics_rough.uniform_flow import steadiness, steady_since
+    from sphysics_rough.instruments.uniform_flow import steadiness, steady_since
     cfg = load_case("condition8")
     t = np.arange(0.0, 30.0 + 1e-9, every)
     u = 0.43 + 0.05 * np.exp(-t / 4.0) + 0.001 * np.random.default_rng(2).standard_normal(len(t))

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough.interpolate import shepard
+from sphysics_rough.instruments.interpolate import shepard
 
 G = 9.81
 

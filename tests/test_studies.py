@@ -1,10 +1,11 @@
-"""The study engine (sphysics_rough.studies): one job runner, its executors and the resumable study."""
+"""The study engine (sphysics_rough.studies.engine): one job runner, its executors and the resumable study."""
 import json
 import math
 
 import pytest
 
-from sphysics_rough import metrics, studies
+from sphysics_rough.instruments import metrics
+from sphysics_rough.studies import engine as studies
 from sphysics_rough.case import load_case
 
 

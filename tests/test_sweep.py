@@ -1,5 +1,5 @@
-"""Parameter sweeps on Dask distributed (sphysics_rough.sweep) and the calibration built on them
-(sphysics_rough.calibrate): tiny rough-channel runs of a few hundredths of a second."""
+"""Parameter sweeps on Dask distributed (sphysics_rough.studies.sweep) and the calibration built on them
+(sphysics_rough.studies.calibrate): tiny rough-channel runs of a few hundredths of a second."""
 from __future__ import annotations
 
 import json
@@ -16,10 +16,12 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphysics_rough import io, metrics
-from sphysics_rough.calibrate import USABLE_CONDITIONS, calibrate, minimise_on_grids, objective_table
-from sphysics_rough.sweep import (config_hash, dask_client, load_sweep_file, main, plan, resolve_name,
-                                  split_values, sweep)
+from sphysics_rough.core import io
+from sphysics_rough.instruments import metrics
+from sphysics_rough.studies.calibrate import USABLE_CONDITIONS, calibrate, minimise_on_grids, objective_table
+from sphysics_rough.studies.engine import dask_client
+from sphysics_rough.studies.sweep import (config_hash, load_sweep_file, main, plan, resolve_name, split_values,
+                                          sweep)
 
 REPO = Path(__file__).resolve().parents[1]
 TINY = dict(quick=True, until=0.05, output_every=0.01)      # condition 8 at dx 10 mm: 680 particles
@@ -254,14 +256,14 @@ def test_command_lines_run_a_sweep_and_refuse_bad_input(tmp_path):
     def cli(module, *args):
         return subprocess.run([sys.executable, "-m", f"sphysics_rough.{module}", *args], cwd=tmp_path,
                               capture_output=True, text=True, timeout=120, env=dict(os.environ, OMP_NUM_THREADS="1"))
-    done = cli("sweep", "condition8", "--quick", "--until", "0.02", "--output-every", "0.01", "--set",
+    done = cli("studies.sweep", "condition8", "--quick", "--until", "0.02", "--output-every", "0.01", "--set",
                "roughness.cd=0.76", "--workers", "1", "--out", "sw", "--no-figures")
     assert done.returncode == 0, done.stderr
     table = pd.read_csv(tmp_path / "sw" / "results.csv")
     expected = plan("condition8", {"bed.drag_cd": [0.76]}, {"time.end_time": 0.02, "time.output_every": 0.01},
                     quick=True)[0].hash
     assert list(table.status) == ["ok"] and table.hash[0] == expected and "1/1 done" in done.stderr
-    bad = cli("sweep", "condition8", "--set", "bed.cdd=1,2")
+    bad = cli("studies.sweep", "condition8", "--set", "bed.cdd=1,2")
     assert bad.returncode == 2 and "unknown parameter 'bed.cdd': valid names in [bed] are" in bad.stderr
-    bad = cli("calibrate", "--conditions", "2,4")
+    bad = cli("studies.calibrate", "--conditions", "2,4")
     assert bad.returncode == 2 and "conditions = 4 is not allowed" in bad.stderr

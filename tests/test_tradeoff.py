@@ -7,7 +7,8 @@ import pandas as pd
 import pytest
 
 import sphysics_rough as sr
-from sphysics_rough import io, tradeoff
+from sphysics_rough.core import io
+from sphysics_rough.studies import tradeoff
 from sphysics_rough.case import load_case
 
 
@@ -36,7 +37,7 @@ def test_registry_metrics_of_an_exact_log_law_profile_are_zero(tmp_path):
     sim = sr.Simulation(cfg)
     sim._record(0.0, 0.0)
     io.write_snapshot(tmp_path / "snapshots" / "snap_00000000.h5", sim.state(), time=0.0, step=0)
-    from sphysics_rough import metrics
+    from sphysics_rough.instruments import metrics
     m = metrics.compute_metrics(metrics.RunContext(cfg, tmp_path, sim.diagnostics(), average_from=0.0))
     assert m["profile_rmse"] < 1e-12                        # the start is the reference law
     assert m["bulk_u_error"] == pytest.approx(m["bulk_u"] / cfg.flow.measured_u - 1.0)

@@ -12,7 +12,7 @@ import pytest
 
 import sphysics_rough as sr
 from sphysics_rough.case import load_case
-from sphysics_rough.profiles import profile_options
+from sphysics_rough.model.profiles import profile_options
 
 SCRIPT = r"""
 import sys, numpy as np, sphysics_rough as sr

@@ -76,7 +76,7 @@ VARIANTS = {
 
 def bench_case(name: str, dim: int | None, variant: str, threads: int, steps: int, start_run: str | None,
                sets: dict, label: str = "", chunks: int = 5) -> dict:
-    from sphysics_rough import checkpoint
+    from sphysics_rough.core import checkpoint
     from sphysics_rough.case import load_case
 
     cfg = load_case(name, dim=dim, overrides={**VARIANTS[variant], **sets})

@@ -17,7 +17,7 @@ import warnings
 import pandas as pd
 
 from sphysics_rough.case import load_case
-from sphysics_rough.simulation import Simulation
+from sphysics_rough.core.simulation import Simulation
 
 _OLD = {"physics.sps_form": "stress", "physics.density_relaxation": 0.0}
 VARIANTS = {

@@ -22,9 +22,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sphysics_rough import io, metrics, report, uniform_flow
-from sphysics_rough.config import CaseConfig
-from sphysics_rough.plotting import _save, subplots
+from sphysics_rough.core import io
+from sphysics_rough.instruments import metrics, report, uniform_flow
+from sphysics_rough.model.config import CaseConfig
+from sphysics_rough.instruments.plotting import save_figure, subplots
 
 ROWS = [
     ("dim", "dimension", "{:.0f}"),
@@ -111,7 +112,7 @@ def figure(runs: list[Path], labels: list[str], t_from: float, t_to: float | Non
     a2.legend(fontsize=7)
     fig.suptitle(f"{cfg.name}: window t = {t_from:g}-{t_to if t_to is not None else 'end'} s", fontsize=10)
     fig.tight_layout()
-    return _save(fig, path)
+    return save_figure(fig, path)
 
 
 def main(argv: list[str] | None = None) -> int:

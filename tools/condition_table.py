@@ -5,7 +5,7 @@ usage: python tools/condition_table.py RUN_DIR [RUN_DIR ...] [--markdown] [--fig
 Prints (or writes as a Markdown table) the condition, particles, simulated time, the averaging
 window, simulated against measured bulk velocity (Table 3.1), u* from the momentum balance against
 sqrt(g h S), the change of U across the window by its trend, the steadiness verdict of the
-window (sphysics_rough.uniform_flow.verdict) and when the run became steady; --figure draws simulated against measured U with
+window (sphysics_rough.instruments.uniform_flow.verdict) and when the run became steady; --figure draws simulated against measured U with
 the 1:1 line and a +-10 % band. Used for the table and figure in docs/conditions.md.
 """
 from __future__ import annotations
@@ -16,9 +16,9 @@ from pathlib import Path
 
 import pandas as pd
 
-from sphysics_rough import io
-from sphysics_rough.config import CaseConfig
-from sphysics_rough.uniform_flow import summary
+from sphysics_rough.core import io
+from sphysics_rough.model.config import CaseConfig
+from sphysics_rough.instruments.uniform_flow import summary
 
 
 def run_row(run: Path) -> dict:

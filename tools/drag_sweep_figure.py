@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from sphysics_rough.config import CaseConfig
-from sphysics_rough.plotting import subplots
-from sphysics_rough.reference import rough_log_law
+from sphysics_rough.model.config import CaseConfig
+from sphysics_rough.instruments.plotting import subplots
+from sphysics_rough.instruments.reference import rough_log_law
 
 
 def row(run: Path) -> tuple[dict, pd.DataFrame]:

@@ -133,7 +133,7 @@ def main() -> None:
     ap.add_argument("outdir", type=Path, help="folder for the generated *_specialised.f90 files")
     ap.add_argument("outputs", nargs="*", help="the file names meson expects (checked against the table)")
     ap.add_argument("--options", type=Path, default=None,
-                    help="the option table (python/sphysics_rough/core_options.toml) for axes declared by an option")
+                    help="the option table (python/sphysics_rough/model/core_options.toml) for axes declared by an option")
     args = ap.parse_args()
     table_path, outdir, outputs = args.table, args.outdir, args.outputs
     table = tomllib.loads(table_path.read_text(encoding="utf-8"))

@@ -23,7 +23,7 @@ Choices, the same for every condition (edit here, re-run, commit the case files)
   step, cfl 0.2 (it is stable to 0.25): at the same cfl it is closer to the converged answer than the
   predictor-corrector, in 0.6 x the time (docs/performance.md).
 - SPS momentum term in eddy-viscosity form (nu0 + nu_t in the pair term; docs/turbulence.md).
-- Probes (sphysics_rough.probes, 100 Hz, ADV volume 6 mm x 6 mm, wave probes low-passed at 10 Hz
+- Probes (sphysics_rough.core.probes, 100 Hz, ADV volume 6 mm x 6 mm, wave probes low-passed at 10 Hz
   like the flume's): a vertical ADV profile at the centreline x = L/2 at the heights of the source
   (condition 2: every 3 mm to 0.42 h, then 5 mm, 10 points; condition 8 and the others: 2 mm to 0.2 h,
   5 mm to 0.5 h, 10 mm above, the top one 5 mm below the surface), always with 12 mm (the bed shear
@@ -41,7 +41,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "python"))
-from sphysics_rough.roughness import datum_z  # noqa: E402
+from sphysics_rough.model.roughness import datum_z  # noqa: E402
 
 LENGTH, SPHERE_D, HALF_WIDTH_3D = 0.4, 0.025, 0.2295
 WAVE_X = [0.05 + d for d in (0.0, 0.010, 0.025, 0.045, 0.070, 0.100, 0.135, 0.175)]

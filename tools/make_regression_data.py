@@ -6,7 +6,7 @@ tests/regression/data (developer tool; the tests never read the reference folder
 Per configuration: INDAT, IPART.xz (lzma), GRAVITY_OVERRIDE if present, and reference.npz
 with the step-1 rates of both force evaluations (A, B, C, D), the snapshots the tests use
 (x z u w rho, float32 as upstream, float64 for A_fp64) and the global quantities at step 5000
-(sphysics_rough.upstream_compare.global_quantities of upstream's snapshot).
+(sphysics_rough.legacy.compare.global_quantities of upstream's snapshot).
 """
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sphysics_rough.upstream_compare import global_quantities
+from sphysics_rough.legacy.compare import global_quantities
 
 OUT = Path(__file__).resolve().parents[1] / "tests" / "regression" / "data"
 

@@ -21,8 +21,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "tests" / "regression"))
 
-from sphysics_rough import io  # noqa: E402
-from sphysics_rough.upstream_compare import (global_differences, global_quantities,  # noqa: E402
+from sphysics_rough.core import io  # noqa: E402
+from sphysics_rough.legacy.compare import (global_differences, global_quantities,  # noqa: E402
                                              particle_differences)
 from upstream_runs import ref_snapshot, reference, runner  # noqa: E402
 from test_rates import DERIVED_TOL, RATE_TOL, stage_rates, relative_error  # noqa: E402
@@ -170,7 +170,7 @@ def main() -> None:
     ap.add_argument("--configs", default=",".join(CONFIGS))
     ap.add_argument("--out", default=str(REPO / "docs"))
     args = ap.parse_args()
-    from sphysics_rough._binding import set_num_threads
+    from sphysics_rough.core._binding import set_num_threads
     set_num_threads(1)
     t0 = time.perf_counter()
     rows: list = []

@@ -6,7 +6,7 @@ f90wrap (0.3.0) wraps every Fortran call in a SIGINT handler that longjmps out o
 routine, leaving the solver half-way through a time step. Without it, Ctrl-C reaches Python's
 own handler, which only sets a flag: the core finishes its current advance call (a step
 boundary) and Python then raises KeyboardInterrupt, or the run loop writes a checkpoint
-(sphysics_rough.checkpoint.StopSignals). f90wrap's abort path (setjmp) stays.
+(sphysics_rough.core.checkpoint.StopSignals). f90wrap's abort path (setjmp) stays.
 """
 import subprocess
 import sys

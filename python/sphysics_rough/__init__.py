@@ -3,12 +3,12 @@
 A modern-Fortran core (OpenMP) wrapped with f90wrap; this package writes cases, runs them
 and reads the HDF5 results into pandas.
 """
-from ._binding import kernel_eval, max_threads, set_num_threads
-from .config import CaseConfig
+from .core._binding import kernel_eval, max_threads, set_num_threads
+from .model.config import CaseConfig
 from .errors import (ConfigError, DensityOutOfWindow, NonFiniteState, ParticleLeftDomain, SimulationError,
                      TimeStepCollapse)
-from .simulation import Simulation
+from .core.simulation import Simulation
+from .version import __version__
 
-__version__ = "0.1.0"
 __all__ = ["CaseConfig", "Simulation", "ConfigError", "SimulationError", "NonFiniteState", "DensityOutOfWindow",
            "ParticleLeftDomain", "TimeStepCollapse", "kernel_eval", "max_threads", "set_num_threads", "__version__"]

@@ -10,57 +10,19 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import json
 import math
 import os
 import sys
 import time
 from pathlib import Path
 
-from . import checkpoint, cli, export, io, plotting, probes, resources, uniform_flow
-from ._binding import SimulationError
-from .config import CaseConfig
-from .simulation import Simulation
-
-
-def cases_dir() -> Path:
-    """The folder of packaged cases (installed beside the package, or the checkout's cases/)."""
-    here = Path(__file__).resolve().parent
-    for candidate in (here / "cases", here.parents[1] / "cases"):
-        if candidate.is_dir() and any(candidate.glob("*.toml")):
-            return candidate
-    raise FileNotFoundError(f"no cases folder found next to {here}")
-
-
-def available_cases() -> dict[str, Path]:
-    return {p.stem: p for p in sorted(cases_dir().glob("*.toml"))}
-
-
-def load_case(name: str, quick: bool = False, overrides: dict | None = None, preset: str | None = None,
-              dim: int | None = None) -> CaseConfig:
-    """A case by name (from cases/) or by path to a TOML file, optionally its quick variant."""
-    path = Path(name)
-    if not (path.suffix == ".toml" and path.is_file()):
-        cases = available_cases()
-        if name not in cases:
-            raise ValueError(f"unknown case {name!r}: available cases are {', '.join(cases)} "
-                             f"(or give a path to a .toml file)")
-        path = cases[name]
-    cfg = CaseConfig.from_toml(path)
-    if dim is not None and dim != cfg.dim:
-        # a case offers another dimension through its preset of that name ("3d")
-        key = f"{dim}d"
-        if key not in cfg.presets:
-            raise ValueError(f"dim = {dim} is not offered by case {cfg.name!r}: its presets are "
-                             f"{', '.join(cfg.presets) or 'none'}")
-        cfg = cfg.preset(key)
-    if preset:
-        cfg = cfg.preset(preset)
-    if quick:
-        cfg = cfg.quick_variant()
-    if overrides:
-        cfg = cfg.with_overrides(overrides)
-    return cfg
+from .core import checkpoint, export, io, probes, resources
+from . import cli
+from .instruments import plotting, uniform_flow
+from .core._binding import SimulationError
+from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
+from .model.config import CaseConfig
+from .core.simulation import Simulation, resume
 
 
 # measured throughput of the condition cases (SPS, corrected pressure, shifting, relaxation,
@@ -112,7 +74,7 @@ def make_figures(cfg: CaseConfig, run_dir: Path, sim: Simulation) -> list[Path]:
               f"u*_total = {summ['u_star_total']:.4f} m/s (sqrt(ghS) = {summ['u_star_uniform']:.4f}, "
               f"measured {summ['u_star_measured']:g}); {summ['verdict']}")
     if sim.probes is not None and (run_dir / "probes.h5").is_file():
-        from . import report
+        from .instruments import report
         sim.probes.close()   # the run is over: the report reads the finished file
         if report.has_enough_samples(run_dir):
             data_from = float(report.read_probes(run_dir).time[0])
@@ -291,7 +253,7 @@ def _main_resume(ap: argparse.ArgumentParser, args) -> int:
     with lock:
         try:
             # read again under the lock: a run that ended meanwhile may have left a newer checkpoint
-            sim, schedule = checkpoint.resume(run_dir, threads=args.threads, overrides=overrides,
+            sim, schedule = resume(run_dir, threads=args.threads, overrides=overrides,
                                               expected_name=str(ckpt_name(ckpt)))
         except ValueError as exc:
             print(f"error: {exc}", file=sys.stderr)

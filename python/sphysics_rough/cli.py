@@ -17,8 +17,8 @@ except ModuleNotFoundError:   # Python 3.10
 
 
 def version_text() -> str:
-    from . import __version__, io
-    return f"sphysics_rough {__version__} ({io.commit() or 'installed package'})"
+    from .version import __version__, commit
+    return f"sphysics_rough {__version__} ({commit() or 'installed package'})"
 
 
 def add_version(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:

@@ -1,11 +1,12 @@
 """The console command ``sphysics-rough`` (and ``python -m sphysics_rough``): one entry point
 with a subcommand per job. Each subcommand is its module's own command line, so
-``sphysics-rough report RUN`` and ``python -m sphysics_rough.report RUN`` are the same.
+``sphysics-rough report RUN`` and ``python -m sphysics_rough.instruments.report RUN`` are the same.
 
     sphysics-rough run condition8 [--dim 3] [--until 20] ...   (the case runner; `run` may be left out)
     sphysics-rough sweep ...        parameter sweeps on Dask
     sphysics-rough calibrate ...    calibration on Table 3.1 conditions
     sphysics-rough tradeoff ...     the speed/accuracy study
+    sphysics-rough stability ...    the stability edges and their table
     sphysics-rough report RUN       instrument figures and the measured-vs-simulated table
     sphysics-rough export RUN       XDMF / VTK for ParaView
 """
@@ -14,16 +15,17 @@ from __future__ import annotations
 import importlib
 import sys
 
-from . import __version__
+from .version import __version__
 
 #: subcommand -> (module, one line)
 SUBCOMMANDS = {
     "run": ("case", "run a case (a Table 3.1 condition, a TOML file, a named case); --list shows them"),
-    "sweep": ("sweep", "sweep case parameters (Dask: local or a scheduler)"),
-    "calibrate": ("calibrate", "calibrate a parameter on some conditions and predict the others"),
-    "tradeoff": ("tradeoff", "measure the speed/accuracy trade of resolution, kernel and time step"),
-    "report": ("report", "instrument figures and the measured-vs-simulated table of a run"),
-    "export": ("export", "write a run's snapshots for ParaView/VisIt (XDMF, VTK)"),
+    "sweep": ("studies.sweep", "sweep case parameters (Dask: local or a scheduler)"),
+    "calibrate": ("studies.calibrate", "calibrate a parameter on some conditions and predict the others"),
+    "tradeoff": ("studies.tradeoff", "measure the speed/accuracy trade of resolution, kernel and time step"),
+    "stability": ("studies.stability", "run the stability edges (extreme parameters) and tabulate the outcomes"),
+    "report": ("instruments.report", "instrument figures and the measured-vs-simulated table of a run"),
+    "export": ("core.export", "write a run's snapshots for ParaView/VisIt (XDMF, VTK)"),
 }
 
 

@@ -1,6 +1,6 @@
 """The package's exceptions: one class per way a call can fail, so that callers catch what they
 can handle. The core returns an error code (sph_kinds err_*) with its message; the binding
-(sphysics_rough._binding) turns each code into one of these, the only place that does.
+(sphysics_rough.core._binding) turns each code into one of these, the only place that does.
 
 - ConfigError (a ValueError): bad input, a parameter out of its range, a combination the core
   does not build. Every message names the parameter, its value and what is allowed.

@@ -28,5 +28,5 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.fixture(scope="session", autouse=True)
 def _one_thread():
-    from sphysics_rough._binding import set_num_threads
+    from sphysics_rough.core._binding import set_num_threads
     set_num_threads(1)

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphysics_rough.upstream_compare import global_differences, global_quantities
+from sphysics_rough.legacy.compare import global_differences, global_quantities
 from upstream_runs import reference, runner
 
 pytestmark = [pytest.mark.regression, pytest.mark.long]

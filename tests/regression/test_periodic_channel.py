@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from sphysics_rough import legacy
-from sphysics_rough.simulation import Simulation
-from sphysics_rough.upstream_compare import particle_differences
+from sphysics_rough.core.simulation import Simulation
+from sphysics_rough.legacy.compare import particle_differences
 from upstream_runs import DATA, ref_snapshot, reference, runner
 
 pytestmark = pytest.mark.regression

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from sphysics_rough import legacy
-from sphysics_rough.simulation import Simulation
+from sphysics_rough.core.simulation import Simulation
 
 from upstream_runs import DATA, reference
 

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sphysics_rough.upstream_compare import particle_differences
+from sphysics_rough.legacy.compare import particle_differences
 from upstream_runs import ref_snapshot, runner
 
 pytestmark = pytest.mark.regression

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from sphysics_rough import legacy
-from sphysics_rough.upstream_compare import upstream_state
+from sphysics_rough.legacy.compare import upstream_state
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -36,7 +36,7 @@ class Runner:
         self._start()
 
     def _start(self) -> None:
-        from sphysics_rough.simulation import Simulation
+        from sphysics_rough.core.simulation import Simulation
         cfg = legacy.case_config(self.case)
         opts = {"h": float(self.case.params["h"]), **self.core_options}
         self.sim = Simulation(cfg, threads=1, particles=legacy.particle_set(self.case), core_options=opts)

@@ -1,0 +1,399 @@
+"""The run loop: a :class:`Simulation` builds the particles of a case, hands them to the
+Fortran core and advances it, writing HDF5 snapshots and diagnostics as it goes."""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time as _time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from . import checkpoint, io, resources
+from ..model import core_schema, geometry
+from ._binding import CoreSolver, SimulationError, set_num_threads
+from ..model.config import CaseConfig
+from .probes import ProbeRecorder
+
+__all__ = ["Simulation", "SimulationError", "resume"]
+
+
+class Simulation:
+    """One run of a case.
+
+    >>> sim = Simulation(CaseConfig.from_toml("cases/dambreak.toml").quick_variant())
+    >>> sim.run(until=0.2, output_every=0.05, output_dir="runs/dambreak")
+    """
+
+    def __init__(self, config: CaseConfig, *, threads: int | None = None,
+                 particles: geometry.ParticleSet | None = None, core_options: dict | None = None) -> None:
+        """``core_options``: core option values set last (after the profile), e.g. the exact
+        h of an upstream case (sphysics_rough.legacy)."""
+        if core_options:   # kept in the configuration, so that the run's case.toml is the whole truth
+            config = dataclasses.replace(config, core={**config.core, **core_options})
+        config.validate()
+        self.config = config
+        if threads is not None:
+            set_num_threads(threads)
+        if particles is None:
+            resources.check_memory(config)   # before the generator allocates the box's lattice
+            try:
+                particles = geometry.generate(config)
+            except MemoryError:
+                raise ValueError(f"not enough memory to generate the particles of case {config.name!r} "
+                                 f"(about {resources.estimate(config)['particles']:.3g}; geometry.dx = "
+                                 f"{config.geometry.dx:g} m): use a larger geometry.dx or a smaller box") from None
+        self.initial = particles
+        self._core = CoreSolver()
+        self._load(self.initial)
+        # virtual instruments, sampled by the core during advance (None: the case defines none)
+        self.probes = ProbeRecorder.for_case(self._core, config)
+        self._diag_rows: list[dict] = []
+        self._rates_stale = False     # True after restoring a checkpoint without its last rates
+        self.output_dir: Path | None = None
+        self._resume_schedule = None   # set by checkpoint.restore: the run continues its outputs
+
+    # -- set-up -------------------------------------------------------------------------
+    def _load(self, ps: geometry.ParticleSet) -> None:
+        """The case's resolved core options (core_schema: from the case, its profile, its [core]
+        table), the drag layer's frontal-area profile and the particles, then the core's set-up."""
+        cfg, core = self.config, self._core
+        core.resize(cfg.dim, ps.n)
+        values = cfg.core_options(ps)
+        core_schema.apply(core.options, values)
+        if values["drag_cd"] > 0:
+            from ..model.roughness import drag_profile
+            bed = cfg.bed
+            z, af = drag_profile(bed.sphere_diameter, bed.layers, scale=bed.drag_fraction)
+            core.set_drag_profile(z, af)
+        core.view("pos")[...] = ps.pos.T
+        core.view("vel")[...] = ps.vel.T
+        core.view("rho")[...] = ps.rho
+        core.view("mass")[...] = ps.mass
+        core.view("kind")[...] = ps.kind
+        core.setup()
+
+    # -- state --------------------------------------------------------------------------
+    @property
+    def time(self) -> float:
+        return self._core.time
+
+    @property
+    def step(self) -> int:
+        return self._core.step
+
+    @property
+    def dt(self) -> float:
+        return self._core.dt
+
+    @property
+    def n_particles(self) -> int:
+        return self.initial.n
+
+    def view(self, name: str) -> np.ndarray:
+        """Zero-copy view of a core array, in the core's (cell-sorted) order."""
+        return self._core.view(name)
+
+    def advance(self, until: float = math.inf, max_steps: int = 2**31 - 1) -> int:
+        """Steps the core to time ``until`` or for ``max_steps`` steps, whichever comes first,
+        without outputs or diagnostics (run() is the loop with them); returns the steps taken."""
+        step0 = self.step
+        self._core.advance(float(until), int(max_steps))
+        if self.step > step0:
+            self._rates_stale = False
+        return self.step - step0
+
+    def record_diagnostics(self) -> dict:
+        """Appends the diagnostics row of the current state (as run() does at each output)."""
+        return self._record(0.0, 0.0)
+
+    def sample_probes_now(self) -> None:
+        """Takes one probe sample of the current state, outside the probe schedule."""
+        self._core.probes_sample_now()
+
+    def phase_seconds(self) -> dict[str, float]:
+        """Wall seconds spent in each phase of the step loop since the last reset (sph_timers)."""
+        return self._core.phase_seconds()
+
+    def reset_phase_seconds(self) -> None:
+        self._core.reset_phase_seconds()
+
+    # -- the state a checkpoint carries ---------------------------------------------------
+    def core_arrays(self, names) -> dict[str, np.ndarray]:
+        """Views of the named per-particle core arrays, in the core's (cell-sorted) order."""
+        return {name: self._core.view(name) for name in names}
+
+    def core_clock(self) -> dict:
+        core = self._core
+        return {"time": core.time, "step": core.step, "dt": core.dt, "dt_last": core.dt_last}
+
+    def neighbour_reference(self) -> np.ndarray | None:
+        """The positions of the last neighbour-list build (None before the first)."""
+        return self._core.neighbour_reference()
+
+    def restore_core(self, arrays: dict, clock: dict, neighbour_reference=None) -> None:
+        """Overwrites the core's arrays and clock (a checkpoint of the same case) and rebuilds its
+        neighbour list from ``neighbour_reference`` exactly as it was."""
+        core = self._core
+        for name, data in arrays.items():
+            view = core.view(name)
+            if view.shape != data.shape:
+                raise ValueError(f"checkpoint array {name!r} has shape {data.shape}, the core {view.shape}")
+            view[...] = data
+        core.set_clock(float(clock["time"]), float(clock["dt"]), float(clock["dt_last"]), int(clock["step"]))
+        # an older checkpoint has no drag of its last evaluation: the budget waits for the next one
+        self._rates_stale = "drag_acc" not in arrays
+        if neighbour_reference is not None:
+            core.restore_neighbour_list(neighbour_reference)
+
+    def restore_run(self, diagnostics: pd.DataFrame, schedule) -> None:
+        """The diagnostics so far and the output schedule of the run a checkpoint continues."""
+        self._diag_rows = diagnostics.to_dict("records")
+        self._resume_schedule = schedule
+
+    def evaluate_rates(self) -> None:
+        """One force evaluation of the current state without a step: acc, drho, xsph and the
+        velocity gradient are refreshed in the core arrays (view them); the SPS stress and eddy
+        viscosity computed from that gradient are used by the next evaluation."""
+        self._core.evaluate_rates()
+        self._rates_stale = False
+
+    def state(self) -> dict[str, np.ndarray]:
+        """A copy of the particle state in original particle order; vectors are (n, dim)."""
+        core = self._core
+        order = np.argsort(core.view("id"), kind="stable")
+        return {
+            "pos": core.view("pos").T[order].copy(),
+            "vel": core.view("vel").T[order].copy(),
+            "rho": core.view("rho")[order].copy(),
+            "press": core.view("press")[order].copy(),
+            "mass": core.view("mass")[order].copy(),
+            "kind": core.view("kind")[order].copy(),
+        }
+
+    def output_fields(self) -> dict[str, np.ndarray]:
+        """Derived per-particle fields for the snapshots, in original particle order: the SPS
+        eddy viscosity (runs with an SPS closure), div r and the free-surface flag (fluid with
+        div r below probes.surface_threshold, as the wave probes use it)."""
+        core = self._core
+        order = np.argsort(core.view("id"), kind="stable")
+        out = {}
+        if self.config.physics.viscosity in ("sps", "sps_modified"):
+            out["nu_t"] = core.view("nu_t")[order].copy()
+        div_r = core.free_surface_divergence()[order]
+        fluid = core.view("kind")[order] == geometry.FLUID
+        out["div_r"] = div_r
+        out["free_surface"] = (fluid & (div_r < self.config.probes.surface_threshold)).astype(np.int8)
+        return out
+
+    def particles(self) -> pd.DataFrame:
+        """The current particles as a DataFrame (index = particle id)."""
+        df = io.state_to_frame(self.state())
+        df.attrs["time"] = self.time
+        df.attrs["step"] = self.step
+        return df
+
+    def diagnostics(self) -> pd.DataFrame:
+        """Diagnostics recorded at each output so far."""
+        return pd.DataFrame(self._diag_rows)
+
+    def _record(self, wall: float, particle_steps_per_s: float) -> dict:
+        d = self._core.diagnostics()
+        row = {"time": self.time, "step": self.step, "dt": self._core.dt_last or self.dt}
+        row.update(d)
+        pos = self._core.view("pos")
+        fluid = self._core.view("kind") == geometry.FLUID
+        row["fluid_x_max"] = float(pos[0, fluid].max())
+        row["fluid_z_max"] = float(pos[-1, fluid].max())
+        # bulk velocity: mean streamwise velocity of the fluid above the datum (flow depth)
+        above = fluid & (pos[-1] > self.config.datum)
+        row["bulk_u"] = float(self._core.view("vel")[0, above].mean()) if above.any() else 0.0
+        if self.config.geometry.type == "rough_channel":
+            row.update(self._momentum_budget(fluid))
+        row["wall_time"] = wall
+        row["particle_steps_per_s"] = particle_steps_per_s
+        self._diag_rows.append(row)
+        return row
+
+    def _momentum_budget(self, fluid) -> dict:
+        """Streamwise forces on the fluid per unit bed area and density [m2/s2], from the rates
+        of the last force evaluation: gravity, drag (bed and side walls, as the core applied it),
+        and the rest, which (pair forces between fluid particles cancelling) is the force of the
+        boundary particles."""
+        cfg, core = self.config, self._core
+        m = core.view("mass")[fluid]
+        gravity = m.sum() * cfg.gravity_vector[0]
+        total = float((m * core.view("acc")[0, fluid]).sum())
+        drag = float((m * core.view("drag_acc")[fluid]).sum())
+        area = cfg.geometry.length * (cfg.geometry.width * (0.5 if cfg.geometry.symmetry_y else 1.0)
+                                      if cfg.dim == 3 else 1.0)
+        scale = 1.0 / (area * cfg.physics.rho0)
+        if self.step == 0 or self._rates_stale:   # no force evaluation of this state yet
+            return {"force_gravity": gravity * scale, "force_drag": float("nan"), "force_boundary": float("nan")}
+        return {"force_gravity": gravity * scale, "force_drag": drag * scale,
+                "force_boundary": (total - gravity - drag) * scale}
+
+    # -- running ------------------------------------------------------------------------
+    def run(self, until: float | None = None, output_every: float | None = None,
+            output_dir: str | Path | None = None, progress: bool = True,
+            handle_signals: bool = False) -> pd.DataFrame:
+        """Advances to time ``until`` (default: the case's end_time), recording diagnostics and,
+        if ``output_dir`` is given, writing a snapshot every ``output_every`` seconds and a
+        checkpoint every ``time.checkpoint_every`` seconds of wall time and at the end.
+        Returns the diagnostics table. Raises SimulationError on blow-up, after writing
+        the last good outputs and a snapshot of the failed state. With ``handle_signals``,
+        SIGINT/SIGTERM write a checkpoint and raise checkpoint.RunInterrupted.
+        After checkpoint.restore the run continues the interrupted run's output times.
+        While it writes into ``output_dir`` the run holds its lock (io.run_lock): a second run into
+        the same folder is refused."""
+        if output_dir is None:
+            return self._run(until, output_every, None, progress, handle_signals)
+        with io.run_lock(output_dir):
+            return self._run(until, output_every, output_dir, progress, handle_signals)
+
+    def _run(self, until, output_every, output_dir, progress: bool, handle_signals: bool) -> pd.DataFrame:
+        until = self.config.time.end_time if until is None else float(until)
+        output_every = self.config.time.output_every if output_every is None else float(output_every)
+        if not (until >= self.time and math.isfinite(until)):
+            raise ValueError(f"until = {until!r} is out of range: must be a finite time >= the current time "
+                             f"{self.time:g} s")
+        if not (output_every > 0 and math.isfinite(output_every)):
+            raise ValueError(f"output_every = {output_every!r} is out of range: must be > 0")
+        if output_dir is not None:
+            self.output_dir = Path(output_dir)
+            self.output_dir.mkdir(parents=True, exist_ok=True)
+            io.atomic_text(self.output_dir / "case.toml", self.config.to_toml())
+            if self.probes is not None:
+                self.probes.open(self.output_dir / "probes.h5")
+
+        t_start, wall_start, step_start = self.time, _time.perf_counter(), self.step
+        n = self.n_particles
+        if not self._diag_rows:
+            self._record(0.0, 0.0)
+            self._write_outputs()
+        bar = _progress_bar(until - t_start, enabled=progress, name=self.config.name)
+        next_output = t_start + output_every
+        resumed, self._resume_schedule = self._resume_schedule, None
+        wall_offset = 0.0
+        if resumed is not None:   # continue the checkpointed run's output times
+            next_output, wall_offset = resumed.next_output, resumed.wall_time
+        ckpt = None
+        if self.output_dir is not None:
+            ckpt = checkpoint.Checkpointer(self.output_dir, self.config.time.checkpoint_every)
+            ckpt.last_wall = wall_offset
+        stop = checkpoint.StopSignals(enabled=handle_signals and ckpt is not None)
+        chunk = 10
+        last_t = self.time
+        stop.__enter__()
+        try:
+            while self.time < until - 1e-9 * max(self.dt, 1e-30):
+                target = min(next_output, until)
+                t0, s0 = _time.perf_counter(), self.step
+                self._core.advance(target, chunk)
+                self._rates_stale = False
+                elapsed = _time.perf_counter() - t0
+                if self.probes is not None:
+                    self.probes.flush()   # samples reach probes.h5 as the run goes
+                done = self.step - s0
+                # aim at ~0.3 s of work per call so progress stays live
+                if done > 0 and elapsed > 0:
+                    chunk = int(min(max(1, done * 0.3 / elapsed), 100000))
+                wall = _time.perf_counter() - wall_start
+                rate = n * (self.step - step_start) / wall if wall > 0 else 0.0
+                if bar is not None:
+                    # the last step may end just past `until`: keep the bar within its total
+                    bar.update(max(0.0, min(self.time, until) - last_t))
+                    bar.set_postfix_str(f"step {self.step}, {rate / 1e6:.2f} M particle-steps/s", refresh=False)
+                last_t = min(self.time, until)
+                at_output = self.time >= target - 1e-9 * self.dt
+                if at_output:
+                    if target >= next_output - 1e-12:
+                        # the next output time after the step just taken: a step longer than
+                        # output_every skips the times it jumped over (no repeated rows, no
+                        # zero-step loop when output_every << dt)
+                        ahead = self.time + 1e-9 * self.dt - next_output   # (the tolerance of a reached target)
+                        next_output += output_every * max(1, math.floor(ahead / output_every) + 1)
+                    self._record(wall_offset + wall, rate)
+                    self._write_outputs()
+                if ckpt is not None and (stop.signum is not None or ckpt.due(wall_offset + wall, at_output)):
+                    schedule = checkpoint.Schedule(next_output, output_every, until, wall_offset + wall)
+                    path = ckpt.write(self, schedule)
+                    if stop.signum is not None:
+                        raise checkpoint.RunInterrupted(stop.signum, path, self.time, self.step)
+            if ckpt is not None:   # the end state, so that a run can be extended with --resume
+                wall = _time.perf_counter() - wall_start
+                ckpt.write(self, checkpoint.Schedule(next_output, output_every, until, wall_offset + wall))
+        except SimulationError:
+            wall = wall_offset + _time.perf_counter() - wall_start
+            self._record(wall, 0.0)
+            self._write_outputs(failed=True)
+            raise
+        finally:
+            stop.__exit__(None, None, None)
+            if bar is not None:
+                bar.close()
+            if self.probes is not None:
+                self.probes.flush()
+        return self.diagnostics()
+
+    def _write_outputs(self, failed: bool = False) -> None:
+        if self.output_dir is None:
+            return
+        name = f"snap_{self.step:08d}{'_failed' if failed else ''}.h5"
+        case_toml = self.config.to_toml()
+        io.write_snapshot(self.output_dir / "snapshots" / name, {**self.state(), **self.output_fields()},
+                          time=self.time, step=self.step, case=self.config.name, case_toml=case_toml)
+        io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics(), dim=self.config.dim,
+                             case_toml=case_toml)
+
+
+def _progress_bar(total: float, enabled: bool, name: str):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    # in a log file (not a terminal) print a line every 10 s instead of redrawing
+    interactive = sys.stderr.isatty()
+    return tqdm(total=total, unit="s(sim)", desc=name, file=sys.stderr,
+                mininterval=0.5 if interactive else 10.0, ascii=not interactive,
+                bar_format="{desc}: {percentage:3.0f}%|{bar}| t={n:.3f}/{total:.3f} s "
+                           "[{elapsed}<{remaining}] {postfix}")
+
+
+# -- continuing a run from its checkpoint (checkpoint.py reads and writes the files) -----------------
+def resume(run_dir: str | Path, *, threads: int | None = None, overrides: dict | None = None,
+           expected_name: str | None = None, ckpt: dict | None = None):
+    """A Simulation continuing the run in ``run_dir`` from its checkpoint, with the folder
+    cleaned of everything written after it. Returns (simulation, schedule).
+
+    Everything is checked before anything in the folder is touched: the checkpoint must read, be
+    of case ``expected_name`` (when given) and take the overrides, which may change only how the
+    run is checkpointed (time.checkpoint_every). ``ckpt``: the checkpoint already read
+    (checkpoint.read_checkpoint), so that a caller that looked at it first does not read it twice."""
+    run_dir = Path(run_dir)
+    if ckpt is None:
+        ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(run_dir))
+    cfg = checkpoint.config_of(ckpt)
+    if expected_name is not None:
+        checkpoint.check_case_name(ckpt, expected_name, run_dir)
+    if overrides:
+        allowed = {"time.checkpoint_every"}
+        bad = sorted(set(overrides) - allowed)
+        if bad:
+            raise ValueError(f"cannot change {', '.join(bad)} when resuming: a resumed run continues the "
+                             f"stored case (only {', '.join(sorted(allowed))} may change)")
+    with io.run_lock(run_dir):   # the cleanup below must not remove a running run's files
+        return _resume_locked(run_dir, cfg, ckpt, threads, overrides)
+
+
+def _resume_locked(run_dir: Path, cfg: CaseConfig, ckpt: dict, threads, overrides):
+    sim = Simulation(cfg, threads=threads)
+    schedule = checkpoint.restore(sim, ckpt)
+    if overrides:
+        sim.config = cfg.with_overrides(overrides)
+    checkpoint.clean_after(run_dir, int(ckpt["attrs"]["step"]))
+    io.write_diagnostics(run_dir / "diagnostics.h5", sim.diagnostics(), dim=sim.config.dim,
+                         case_toml=sim.config.to_toml())
+    return sim, schedule

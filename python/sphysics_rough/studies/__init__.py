@@ -1,0 +1,3 @@
+"""The studies layer: the study engine (engine: jobs, executors, resumable studies) and the
+studies built on it: parameter sweeps (sweep), calibration (calibrate), the speed/accuracy
+trade-off (tradeoff) and the stability edges (stability)."""

@@ -1,0 +1,474 @@
+"""Parameter sweeps on Dask distributed: a grid over any case parameters, resumable, with a
+results table and figures.
+
+    python -m sphysics_rough.studies.sweep condition8 --set bed.drag_cd=0.3,0.5,0.76,1.0
+    python -m sphysics_rough.studies.sweep condition8 --quick --until 2 --set bed.drag_cd=0.5,1 --set geometry.dx=0.01,0.02
+    python -m sphysics_rough.studies.sweep --file my_sweep.toml --scheduler tcp://head:8786
+
+Parameters are the dotted names of the case file (``bed.drag_cd``, ``physics.sps_blend``,
+``geometry.dx``, ...; ``roughness.cd`` is accepted for ``bed.drag_cd``); the key ``case`` sweeps
+over cases (``--set case=condition2,condition8``). Each run is identified by a hash of its full
+resolved configuration and writes into ``OUT/runs/HASH/`` (case.toml, HDF5 snapshots and
+diagnostics, result.json). A re-run skips every run whose result.json is there: finished runs
+always, failed ones unless ``retry_failed``. A run that fails (SimulationError, a value out of
+range, a crashed worker) is a row with status "failed" and its error message; the others go on.
+
+Runs execute as Dask tasks: on a LocalCluster of worker *processes* (the Fortran core holds
+state, so one run per process at a time) sized so that workers x OpenMP threads per run = cores,
+or on an existing cluster (``scheduler=ADDRESS``; its workers must see OUT at the same path and
+should run one thread each). Results are bitwise independent of where a run executes.
+
+Outputs: ``OUT/TABLE.parquet`` and ``OUT/TABLE.csv`` (one row per run: parameters, hash, status,
+error, wall time, particle-steps/s and the metrics of :mod:`sphysics_rough.instruments.metrics`), rewritten
+atomically after every finished run, and ``OUT/figures/METRIC_vs_PARAM.png|pdf``.
+"""
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import hashlib
+import io as _stdio
+import itertools
+import json
+import math
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from .. import cli
+from ..core import io
+from ..instruments import metrics
+from . import engine as studies
+from ..model.cases import load_case
+from ..model.config import CaseConfig
+
+try:  # Python >= 3.11
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover
+    import tomli as tomllib
+
+# names used in the issue tracker and the literature for the case file's real names
+ALIASES = {"roughness.cd": "bed.drag_cd", "bed.cd": "bed.drag_cd"}
+SECTIONS = ("geometry", "physics", "time", "bed", "flow")
+TOP_LEVEL = ("name", "description", "dim")
+RESULT_FILE = studies.RESULT_FILE
+NAN = float("nan")
+
+
+# -- parameter names and values -----------------------------------------------------------------
+def parameter_names() -> list[str]:
+    """Every settable dotted parameter name of a case."""
+    names = list(TOP_LEVEL)
+    for sec in SECTIONS:
+        cls = type(getattr(CaseConfig(), sec))
+        names += [f"{sec}.{f.name}" for f in dataclasses.fields(cls)]
+    return names
+
+
+def resolve_name(name: str) -> str:
+    """The case file's dotted name for ``name`` (aliases resolved); ValueError listing the valid
+    names if there is none."""
+    name = ALIASES.get(name.strip(), name.strip())
+    valid = parameter_names()
+    if name in valid or name == "case":
+        return name
+    section = name.split(".")[0]
+    if section in SECTIONS:
+        inside = [v.split(".", 1)[1] for v in valid if v.startswith(section + ".")]
+        raise ValueError(f"unknown parameter {name!r}: valid names in [{section}] are {', '.join(inside)}")
+    raise ValueError(f"unknown parameter {name!r}: valid names are 'case', {', '.join(valid)} "
+                     f"(aliases: {', '.join(f'{a} = {b}' for a, b in ALIASES.items())})")
+
+
+def split_values(text: str) -> list:
+    """'0.3,0.5,[0,-9.81]' -> [0.3, 0.5, [0, -9.81]]: the values of a grid axis (TOML; commas inside
+    brackets or quotes do not split)."""
+    return cli.parse_values(text)
+
+
+def _float_fields() -> set[str]:
+    out = set()
+    for sec in SECTIONS:
+        cls = type(getattr(CaseConfig(), sec))
+        out |= {f"{sec}.{f.name}" for f in dataclasses.fields(cls) if f.type == "float"}
+    return out
+
+
+def _canonical(name: str, value, float_fields=None):
+    """An int given for a float parameter is the same run as the float (1 == 1.0, one hash)."""
+    float_fields = _float_fields() if float_fields is None else float_fields
+    if name in float_fields and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    return value
+
+
+def _apply_raw(data: dict, overrides: dict) -> dict:
+    """Dotted overrides applied to a configuration dictionary, without validation."""
+    data = json.loads(json.dumps(data))
+    for key, value in overrides.items():
+        *path, last = key.split(".")
+        target = data
+        for p in path:
+            target = target[p]
+        target[last] = value
+    return data
+
+
+def _run_dict(data: dict) -> dict:
+    """The part of a configuration dictionary that determines a run (not [quick] or [presets])."""
+    return {k: data[k] for k in TOP_LEVEL + SECTIONS}
+
+
+def config_hash(data: dict | CaseConfig) -> str:
+    """16 hex digits of the SHA-256 of the canonical JSON of a full configuration."""
+    if isinstance(data, CaseConfig):
+        data = data.to_dict()
+    text = json.dumps(_run_dict(data), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# -- the plan -------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class Run:
+    """One point of the grid: its parameters, resolved configuration (None if invalid), hash."""
+
+    params: dict
+    config: dict
+    hash: str
+    error: str = ""          # a validation error: the run is recorded failed without running
+    case: str = ""
+
+
+def plan(case: str | CaseConfig | None, grid: dict[str, list], fixed: dict | None = None, *,
+         quick: bool = False, preset: str | None = None, dim: int | None = None) -> list[Run]:
+    """The runs of a grid (every combination, in the order given) over a base case.
+
+    ``grid`` maps dotted names to lists of values (``case`` to case names); ``fixed`` holds
+    overrides applied to every run (``time.end_time`` etc.). Unknown names raise ValueError;
+    values out of range give runs with ``error`` set."""
+    grid = {resolve_name(k): list(v) for k, v in grid.items()}
+    fixed = {resolve_name(k): v for k, v in (fixed or {}).items()}
+    if "case" in fixed:
+        raise ValueError("'case' can only be swept (a grid axis), not fixed: pass it as the case argument")
+    for k, values in grid.items():
+        if not values:
+            raise ValueError(f"parameter {k!r} has no values to sweep")
+    if "case" not in grid and case is None:
+        raise ValueError("no case: give a case name (or a 'case' grid axis)")
+    case_axis = "case" in grid
+    cases = grid.pop("case") if case_axis else [case]
+    floats = _float_fields()
+    bases: dict[Any, CaseConfig] = {}
+    runs = []
+    names = list(grid)
+    for case_value in cases:
+        key = case_value if isinstance(case_value, str) else id(case_value)
+        if key not in bases:
+            bases[key] = (load_case(case_value, quick=quick, preset=preset, dim=dim)
+                          if isinstance(case_value, str) else case_value)
+        base = bases[key].to_dict()
+        for combo in itertools.product(*(grid[n] for n in names)):
+            params = {n: _canonical(n, v, floats) for n, v in zip(names, combo)}
+            overrides = {**{k: _canonical(k, v, floats) for k, v in fixed.items()}, **params}
+            raw = _apply_raw(base, overrides)
+            error = ""
+            try:
+                data = CaseConfig.from_dict(raw).to_dict()
+            except ValueError as exc:
+                data, error = raw, str(exc)
+            row_params = {"case": case_value, **params} if case_axis else params
+            runs.append(Run(params=row_params, config=data, hash=config_hash(data), error=error,
+                            case=data.get("name", "")))
+    seen = {}
+    for r in runs:
+        if r.hash in seen:
+            raise ValueError(f"parameters {seen[r.hash]} and {r.params} give the same configuration "
+                             f"(hash {r.hash}): remove the duplicate")
+        seen[r.hash] = r.params
+    return runs
+
+
+# -- the engine (sphysics_rough.studies.engine) runs each point: here only the plan and the table --------
+
+
+def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict | None = None,
+          out: str | Path = "runs/sweep", quick: bool = False, preset: str | None = None,
+          dim: int | None = None, until: float | None = None, output_every: float | None = None,
+          threads: int = 1, workers: int | None = None, scheduler: str | None = None, client=None,
+          retry_failed: bool = False, average_fraction: float = 0.5, table: str = "results",
+          figures: bool = True, progress: bool = True) -> pd.DataFrame:
+    """Runs every combination of ``grid`` over ``case`` and returns the results table (one row
+    per run, in grid order; also written to OUT/TABLE.parquet and .csv).
+
+    ``until``/``output_every`` set time.end_time/time.output_every of every run; ``threads`` is
+    the OpenMP threads per run; metrics average over the last (1 - average_fraction) of each run.
+    Runs execute on ``client``, else on the cluster at ``scheduler``, else on a LocalCluster of
+    ``workers`` processes. The frame's ``attrs["submitted"]`` is the number of runs executed."""
+    if not (0.0 <= average_fraction < 1.0):
+        raise ValueError(f"average_fraction = {average_fraction!r} is out of range: must be in [0, 1)")
+    if threads < 1:
+        raise ValueError(f"threads = {threads!r} is out of range: must be >= 1")
+    fixed = dict(fixed or {})
+    if until is not None:
+        fixed["time.end_time"] = until
+    if output_every is not None:
+        fixed["time.output_every"] = output_every
+    runs = plan(case, grid, fixed, quick=quick, preset=preset, dim=dim)
+    out = Path(out).resolve()
+    runs_dir = out / "runs"
+    runs_dir.mkdir(parents=True, exist_ok=True)
+    param_names = list(dict.fromkeys(k for r in runs for k in r.params))
+    jobs = [studies.Job(label=r.hash, hash=r.hash, config=_run_dict(r.config), run_dir=str(runs_dir / r.hash),
+                        threads=threads, average_fraction=average_fraction, error=r.error) for r in runs]
+    for r, job in zip(runs, jobs):
+        if r.error:   # what the invalid point was, beside its failed row
+            Path(job.run_dir).mkdir(parents=True, exist_ok=True)
+            io.write_json(Path(job.run_dir) / "case.json", r.config, indent=1)
+    rows: dict[str, dict] = {}
+    # a recorded row stands if it succeeded, or failed and the sweep does not retry failures
+    accepted = (lambda job, row: row.get("status") == "ok" or not retry_failed)
+    todo = {job.hash for job in jobs if (row := studies.read_result(job.run_dir)) is None or not accepted(job, row)}
+
+    def write_table():
+        frame = results_frame(runs, rows, param_names, run_dir_root=runs_dir)
+        write_table_files(frame, out / table)
+        return frame
+
+    def on_row(job, row):
+        rows[job.hash] = row
+        if job.hash in todo:
+            write_table()
+
+    for h in todo:
+        rows[h] = {"hash": h, "status": "pending", "error": ""}
+    write_table()
+    if progress:
+        invalid = sum(1 for r in runs if r.error)
+        print(f"sweep: {len(runs)} runs: {len(todo)} to run, {len(runs) - len(todo)} already "
+              f"recorded ({invalid} invalid) -> {out}", file=sys.stderr, flush=True)
+    studies.run_study(jobs, studies.DaskExecutor(client, scheduler, workers, threads, name="sweep"),
+                      done=accepted, on_row=on_row, progress=progress)
+    tasks = [h for h in todo if not next(j for j in jobs if j.hash == h).error]
+    frame = write_table()
+    frame.attrs["submitted"] = len(tasks)
+    if figures:
+        plot_sweep(frame, param_names, out / "figures")
+    return frame
+
+
+def results_frame(runs: list[Run], rows: dict, param_names: list[str], run_dir_root: Path) -> pd.DataFrame:
+    """One row per run in grid order: parameters, case, hash, status, error, timings, metrics."""
+    metric_cols = metrics.metric_columns()
+    records = []
+    for r in runs:
+        res = rows.get(r.hash, {})
+        rec = {n: (json.dumps(v) if isinstance(v, (list, dict)) else v) for n, v in r.params.items()}
+        rec.update({"case_name": r.case, "hash": r.hash, "status": res.get("status", "pending"),
+                    "error": res.get("error", "")})
+        for c in ("wall_s", "particles", "steps", "simulated_s", "particle_steps_per_s"):
+            rec[c] = res.get(c, NAN)
+        for c in metric_cols:
+            rec[c] = res.get(c, NAN)
+        rec["metric_errors"] = res.get("metric_errors", "")
+        rec["run_dir"] = str(run_dir_root / r.hash)
+        records.append(rec)
+    frame = pd.DataFrame.from_records(records)
+    for c in ("wall_s", "simulated_s", "particle_steps_per_s", *metric_cols):
+        frame[c] = pd.to_numeric(frame[c], errors="coerce").astype(float)
+    return frame
+
+
+def write_table_files(frame: pd.DataFrame, stem: Path) -> list[Path]:
+    """The table as STEM.parquet and STEM.csv, each written atomically."""
+    buf = _stdio.BytesIO()
+    frame.to_parquet(buf, index=False)
+    io.atomic_bytes(stem.with_suffix(".parquet"), buf.getvalue())
+    io.atomic_text(stem.with_suffix(".csv"), frame.to_csv(index=False))
+    return [stem.with_suffix(".parquet"), stem.with_suffix(".csv")]
+
+
+# -- figures ------------------------------------------------------------------------------------------
+def plot_sweep(frame: pd.DataFrame, param_names: list[str], folder: Path) -> list[Path]:
+    """Each metric (and the throughput) against each swept parameter; with several swept
+    parameters, one line per combination of the others. Failed runs are left out."""
+    from ..instruments import plotting
+
+    ok = frame[frame.status == "ok"]
+    out = []
+    if ok.empty:
+        return out
+    columns = [c for c in metrics.metric_columns() + ["particle_steps_per_s"]
+               if c in ok and ok[c].notna().any() and not c.endswith("_measured")]
+    swept = [p for p in param_names if ok[p].nunique() > 1] or param_names[:1]
+    for param in swept:
+        others = [p for p in param_names if p != param and ok[p].nunique() > 1]
+        numeric = pd.api.types.is_numeric_dtype(ok[param])
+        groups = ok.groupby(others, sort=False) if others else [((), ok)]
+        for col in columns:
+            fig, ax = plotting.subplots(figsize=(5.5, 3.8))
+            for key, g in groups:
+                g = g.sort_values(param) if numeric else g
+                x = g[param] if numeric else np.arange(len(g))
+                key = key if isinstance(key, tuple) else (key,)
+                label = ", ".join(f"{o} = {v}" for o, v in zip(others, key)) or None
+                ax.plot(x, g[col], "o-", label=label)
+                if not numeric:
+                    ax.set_xticks(np.arange(len(g)), [str(v) for v in g[param]])
+            measured = ok.bulk_u_measured.dropna().unique() if "bulk_u_measured" in ok else []
+            if col == "bulk_u" and len(measured) == 1:
+                ax.axhline(measured[0], color="k", ls="--", lw=0.8, label=f"Table 3.1: U = {measured[0]:g} m/s")
+            if col == "bulk_u_error":
+                ax.axhline(0.0, color="k", lw=0.6)
+            ax.set_xlabel(param)
+            ax.set_ylabel(metrics.LABELS.get(col, col))
+            ax.grid(alpha=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(fontsize=7)
+            out += plotting.save_figure(fig, folder / f"{col}_vs_{param.replace('.', '_')}")
+    return out
+
+
+# -- command line ---------------------------------------------------------------------------------------
+def _flatten(table: dict, prefix: str = "") -> dict:
+    flat = {}
+    for k, v in table.items():
+        name = f"{prefix}{k}"
+        if isinstance(v, dict):
+            flat.update(_flatten(v, name + "."))
+        else:
+            flat[name] = v
+    return flat
+
+
+SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "threads", "workers",
+                   "out", "scheduler", "average_fraction", "set", "grid"}
+
+
+# the types of a sweep file's top-level options (TOML: true/false, integers, numbers, strings)
+_SWEEP_FILE_TYPES = {
+    "quick": ((bool,), "true or false (a TOML boolean, without quotes)"), "preset": ((str,), "a string"),
+    "dim": ((int,), "the integer 2 or 3"), "until": ((int, float), "a number [s]"),
+    "output_every": ((int, float), "a number [s]"), "threads": ((int,), "an integer"),
+    "workers": ((int,), "an integer"), "out": ((str,), "a string (a folder)"),
+    "scheduler": ((str,), "a string (an address)"), "average_fraction": ((int, float), "a number in [0, 1)"),
+    "case": ((str, list), "a case name or a list of them"),
+}
+
+
+def load_sweep_file(path: str | Path) -> dict:
+    """A TOML sweep definition: top-level options (case, quick, preset, dim, until, output_every,
+    threads, workers, out, scheduler, average_fraction), [grid] (name = [values]) and [set]
+    (fixed overrides); names dotted ("bed.drag_cd" = [...]) or as sub-tables ([grid.bed]). A grid
+    value is the list of values of its axis (a list parameter takes a list of lists)."""
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    unknown = sorted(set(data) - SWEEP_FILE_KEYS)
+    if unknown:
+        raise ValueError(f"unknown key(s) {', '.join(unknown)} in sweep file {path}: valid are "
+                         f"{', '.join(sorted(SWEEP_FILE_KEYS))}")
+    for key, (kinds, want) in _SWEEP_FILE_TYPES.items():
+        if key in data and (isinstance(data[key], bool) and bool not in kinds or not isinstance(data[key], kinds)):
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} must be {want}")
+    for key in ("threads", "workers"):
+        if key in data and data[key] < 1:
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be an integer >= 1")
+    if "dim" in data and data["dim"] not in (2, 3):
+        raise ValueError(f"sweep file {path}: dim = {data['dim']!r} is not allowed: must be 2 or 3")
+    for key in ("until", "output_every"):
+        if key in data and not (math.isfinite(data[key]) and data[key] > 0):
+            raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be a finite time > 0 [s]")
+    if "average_fraction" in data and not 0 <= data["average_fraction"] < 1:
+        raise ValueError(f"sweep file {path}: average_fraction = {data['average_fraction']!r} is out of range: "
+                         f"must be in [0, 1)")
+    for key in ("grid", "set"):
+        if key in data and not isinstance(data[key], dict):
+            raise ValueError(f"sweep file {path}: [{key}] must be a table, got {data[key]!r}")
+    grid = _flatten(data.get("grid", {}))
+    data["grid"] = {k: (v if isinstance(v, list) else [v]) for k, v in grid.items()}
+    data["set"] = _flatten(data.get("set", {}))
+    return data
+
+
+def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=prog, description=description)
+    cli.add_version(ap)
+    cli.add_variant_options(ap)
+    ap.add_argument("--until", type=float, default=None, help="simulated end time of every run [s]")
+    ap.add_argument("--output-every", type=float, default=None, help="snapshot interval [s]")
+    ap.add_argument("--out", type=Path, default=None, help="sweep folder")
+    ap.add_argument("--threads", type=int, default=None, help="OpenMP threads per run (default 1)")
+    ap.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes "
+                    "(default: cores // threads)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="submit to the Dask cluster at ADDRESS (e.g. tcp://host:8786) instead of a LocalCluster")
+    ap.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
+    ap.add_argument("--no-progress", action="store_true", help="no progress lines")
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = build_parser("python -m sphysics_rough.studies.sweep", "Sweep case parameters on Dask.")
+    ap.add_argument("case", nargs="?", help="case name or .toml path (or a 'case' grid axis)")
+    ap.add_argument("--file", type=Path, default=None, help="a TOML sweep file (options, [grid], [set])")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="a grid axis, e.g. --set bed.drag_cd=0.3,0.5,0.76,1.0 (repeatable: the full grid)")
+    ap.add_argument("--fix", action="append", default=[], metavar="KEY=VALUE",
+                    help="an override for every run, not a grid axis (repeatable)")
+    ap.add_argument("--table", default="results", help="name of the results table files (default results)")
+    ap.add_argument("--average-fraction", type=float, default=None,
+                    help="metrics average from this fraction of each run's end time (default 0.5)")
+    ap.add_argument("--no-figures", action="store_true", help="no figures")
+    args = ap.parse_args(argv)
+    for flag, value in (("--threads", args.threads), ("--workers", args.workers)):
+        if value is not None and value < 1:
+            ap.error(f"{flag} {value} is out of range: must be an integer >= 1")
+    try:
+        spec = load_sweep_file(args.file) if args.file else {"grid": {}, "set": {}}
+        grid = dict(spec["grid"])
+        for item in args.set:
+            key, values = _split_assignment(item)
+            grid[key] = split_values(values)
+        fixed = dict(spec["set"])
+        for item in args.fix:
+            key, value = _split_assignment(item)
+            fixed[key] = cli.parse_value(value)
+        case = args.case or spec.get("case")
+        if not grid:
+            raise ValueError("nothing to sweep: give at least one --set KEY=V1,V2,... (or a [grid] in --file)")
+        name = case if isinstance(case, str) else "cases"
+        out = args.out or Path(spec.get("out", Path("runs") / f"sweep-{Path(str(name)).stem}"))
+        frame = sweep(case, grid, fixed=fixed, out=out,
+                      quick=bool(args.quick if args.quick is not None else spec.get("quick", False)),
+                      preset=args.preset or spec.get("preset"), dim=args.dim or spec.get("dim"),
+                      until=args.until if args.until is not None else spec.get("until"),
+                      output_every=args.output_every if args.output_every is not None else spec.get("output_every"),
+                      threads=args.threads or spec.get("threads", 1),
+                      workers=args.workers or spec.get("workers"),
+                      scheduler=args.scheduler or spec.get("scheduler"), retry_failed=args.retry_failed,
+                      average_fraction=(args.average_fraction if args.average_fraction is not None
+                                        else spec.get("average_fraction", 0.5)),
+                      table=args.table, figures=not args.no_figures, progress=not args.no_progress)
+    except ValueError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    show = list(frame.columns[:frame.columns.get_loc("case_name")])
+    show += ["status", "bulk_u", "bulk_u_error", "u_star", "profile_rmse", "wall_s"]
+    with pd.option_context("display.width", 160, "display.max_columns", 20):
+        print(frame[show].to_string(index=False))
+    for err in frame.loc[frame.status == "failed", ["hash", "error"]].itertuples():
+        print(f"failed {err.hash}: {err.error}")
+    print(f"table: {Path(out).resolve() / args.table}.parquet|csv")
+    return 0 if (frame.status == "ok").all() else 1
+
+
+def _split_assignment(item: str) -> tuple[str, str]:
+    return cli.parse_assignment(item)
+
+
+if __name__ == "__main__":
+    # through the package module, so that Dask pickles run_one by reference, not as __main__'s
+    from sphysics_rough.studies.sweep import main as _main
+    sys.exit(_main())
