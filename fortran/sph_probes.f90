@@ -506,17 +506,20 @@ contains
   end subroutine grow_int
 
   !> Shepard sums at point x over the fluid: den = sum V W, num = sum V W u (mirror images
-  !> near a symmetry plane carry the reflected normal velocity).
-  subroutine point_shepard(p, g, ker, x, den, num)
+  !> near a symmetry plane carry the reflected normal velocity) and, if asked for,
+  !> press_sum = sum V W p.
+  subroutine point_shepard(p, g, ker, x, den, num, press_sum)
     type(particles_t), intent(in) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: x(max_dim)
     real(wp), intent(out) :: den, num(max_dim)
+    real(wp), intent(out), optional :: press_sum
     real(wp) :: xi(max_dim), vj(max_dim), r2, w, f, vw, sgn
     integer :: image, j, cells(27), ncells, c
     den = 0.0_wp
     num = 0.0_wp
+    if (present(press_sum)) press_sum = 0.0_wp
     do image = 1, grid_point_images(g, x, ker%h)
       call grid_point_image(g, x, image, xi, sgn)
       call grid_point_cells(g, xi, cells, ncells)
@@ -532,6 +535,7 @@ contains
           if (image == 2) vj(g%sym_axis) = sgn * vj(g%sym_axis)
           den = den + vw
           num = num + vw * vj
+          if (present(press_sum)) press_sum = press_sum + vw * p%press(j)
         end do
       end do
     end do
@@ -545,27 +549,10 @@ contains
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: x(max_dim)
     real(wp), intent(out) :: press, colour
-    real(wp) :: xi(max_dim), r2, w, f, vw, sgn, num
-    integer :: image, j, cells(27), ncells, c
-    colour = 0.0_wp
-    num = 0.0_wp
-    do image = 1, grid_point_images(g, x, ker%h)
-      call grid_point_image(g, x, image, xi, sgn)
-      call grid_point_cells(g, xi, cells, ncells)
-      do c = 1, ncells
-        do j = g%cell_start(cells(c)), g%cell_start(cells(c) + 1) - 1
-          if (p%kind(j) /= kind_fluid) cycle
-          r2 = grid_point_r2(g, xi, p%pos(:, j), p%dim)
-          if (r2 >= ker%support2) cycle
-          call kernel_eval(ker, sqrt(r2), w, f)
-          vw = p%mass(j) / p%rho(j) * w
-          colour = colour + vw
-          num = num + vw * p%press(j)
-        end do
-      end do
-    end do
+    real(wp) :: num(max_dim), press_sum
+    call point_shepard(p, g, ker, x, colour, num, press_sum)
     if (colour >= 0.5_wp) then
-      press = num / colour
+      press = press_sum / colour
     else
       press = ieee_value(1.0_wp, ieee_quiet_nan)
     end if
