@@ -82,7 +82,6 @@ module sph_probes
     integer :: count = 0, capacity = 0
     real(wp), allocatable :: buf_time(:), buf_step(:)
     real(wp), allocatable :: buf(:,:)        !< (n_cols, capacity) the probes' values, probe after probe
-    integer, allocatable :: cand(:)          !< scratch: column particles of a wave probe
   end type probes_t
 
 contains
@@ -272,6 +271,9 @@ contains
     slot = pr%count
     pr%buf_time(slot) = t
     pr%buf_step(slot) = real(step, wp)
+    ! every probe on its own (its own columns and filter memory): in parallel, the same values on
+    ! any number of threads; the slow ones (many quadrature nodes, column searches) spread by dynamic
+    !$omp parallel do schedule(dynamic, 1) private(c, v, cov, eta, press, colour)
     do k = 1, pr%n
       c = pr%col(k)
       select case (pr%kind(k))
@@ -289,6 +291,7 @@ contains
         pr%buf(c + 1, slot) = colour
       end select
     end do
+    !$omp end parallel do
     ! the next scheduled time after t (scheduled times a long step jumped over are skipped)
     do while (pr%t0 + real(pr%next_k, wp) * pr%interval <= t + 1.0e-12_wp * pr%interval)
       pr%next_k = pr%next_k + 1
@@ -426,7 +429,7 @@ contains
 
   !> Free-surface elevation at horizontal position x by the colour-function column method.
   real(wp) function column_elevation(pr, p, g, ker, x) result(eta)
-    type(probes_t), intent(inout) :: pr
+    type(probes_t), intent(in) :: pr
     type(particles_t), intent(in) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
@@ -434,11 +437,12 @@ contains
     integer :: i, d, nc, k, it, vz
     real(wp) :: r2, dd, zmax, zmin, ztop, z, zlo, zhi, xq(max_dim), den, num(max_dim), h
     logical :: flagged
+    integer, allocatable :: cand(:)
 
     eta = ieee_value(1.0_wp, ieee_quiet_nan)
     vz = pr%dim
     h = ker%h
-    if (.not. allocated(pr%cand)) allocate(pr%cand(256))
+    allocate(cand(256))   ! (per call: the probes are sampled in parallel)
     ! fluid particles of the column (horizontal distance < h)
     nc = 0
     zmax = -huge(1.0_wp)
@@ -453,8 +457,8 @@ contains
       end do
       if (r2 >= h * h) cycle
       nc = nc + 1
-      if (nc > size(pr%cand)) call grow_int(pr%cand)
-      pr%cand(nc) = i
+      if (nc > size(cand)) call grow_int(cand)
+      cand(nc) = i
       zmax = max(zmax, p%pos(vz, i))
       zmin = min(zmin, p%pos(vz, i))
     end do
@@ -462,7 +466,7 @@ contains
     ! the highest free-surface particle of the column starts the search
     ztop = -huge(1.0_wp)
     do k = 1, nc
-      i = pr%cand(k)
+      i = cand(k)
       if (p%pos(vz, i) <= ztop) cycle
       flagged = point_divergence(p, g, ker, p%pos(:, i)) < pr%threshold
       if (flagged) ztop = p%pos(vz, i)

@@ -254,3 +254,19 @@ def test_a_probe_file_from_before_a_kind_existed_is_continued(tmp_path):
     d = read_probes(run)
     assert d["pressure"].position.shape == (0, 2) and d["pressure"].values["p"].shape == (len(d.time), 0)
     assert d.time[-1] > 0.17 and np.all(np.diff(d.time) > 0) and np.all(np.isfinite(d.eta))
+
+
+def test_probe_samples_are_the_same_on_one_and_two_threads():
+    """The probes are sampled in parallel (one probe per task): every value bitwise the same."""
+    cfg = load_case("condition8", quick=True, overrides={"probes.pressure": [[0.1, 0.05], [0.3, 0.08]],
+                                                         "probes.interval": 0.005})
+    data = []
+    for threads in (1, 2):
+        sim = sr.Simulation(cfg, threads=threads)
+        sim.run(until=0.05, output_every=0.05, progress=False)
+        data.append(sim.probes.data())
+    one, two = data
+    assert len(one.time) >= 8 and np.array_equal(one.time, two.time)
+    for kind, group in one.groups.items():
+        for name, values in group.values.items():
+            assert np.array_equal(values, two[kind].values[name], equal_nan=True), (kind, name)
