@@ -100,3 +100,21 @@ def test_the_layers_exist():
     for layer in LAYERS[1:]:
         assert layer in modules, layer
     assert len([m for m in modules if m.startswith("model.")]) >= 5
+
+
+def test_the_imports_in_the_readme_and_docs_work():
+    """Every import line of the python code blocks in README.md and docs/ names a real module and
+    name (a moved module would leave a user's first copy-paste broken)."""
+    import re
+    import subprocess
+    import sys
+    root = PKG.parents[1]
+    lines = set()
+    for path in [root / "README.md", *sorted((root / "docs").glob("*.md"))]:
+        for block in re.findall(r"```python\n(.*?)```", path.read_text(), flags=re.S):
+            lines |= {ln.strip() for ln in block.splitlines()
+                      if re.match(r"\s*(from sphysics_rough\S* import |import sphysics_rough)", ln)}
+    assert len(lines) >= 3
+    code = "\n".join(sorted(lines))
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, code + "\n" + proc.stderr[-1500:]
