@@ -195,3 +195,18 @@ def test_the_compiled_options_module_is_the_one_the_table_generates(tmp_path):
     assert out.read_text() == built[0].read_text()
     for name in OPTIONS:
         assert f":: {name}" in out.read_text(), name
+
+
+def test_a_per_axis_override_may_name_the_first_axes_only():
+    cfg = load_case("dambreak", quick=True).with_overrides({"core.gravity": [0.0, -9.0]})
+    v = cfg.core_options(geometry.generate(cfg))
+    assert v["gravity"] == [0.0, -9.0, 0.0]
+    with pytest.raises(ConfigError, match="must be a list of 1 to 3 numbers"):
+        cfg.with_overrides({"core.gravity": [0.0, 0.0, -9.0, 1.0]})
+
+
+def test_a_probe_position_error_names_the_axes_of_the_dimension():
+    with pytest.raises(ConfigError, match=r"\[x, z\] in this dimension"):
+        load_case("still_water", quick=True, overrides={"probes.pressure": [[0.1]]})
+    with pytest.raises(ConfigError, match=r"\[x, y\] in this dimension"):
+        load_case("condition8", quick=True, dim=3, overrides={"probes.wave": [[0.1, 0.2, 0.3]]})

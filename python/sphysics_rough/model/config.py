@@ -26,6 +26,7 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from . import core_schema
 from ..errors import ConfigError
+from .axes import AXIS_NAMES
 from .probe_kinds import PROBE_KINDS
 
 GRAVITY = 9.81
@@ -284,8 +285,8 @@ class _ProbeSettings(_Section):
     def points(self, kind: str, dim: int) -> list[list[float]]:
         """The positions of the probes of one kind, checked: dim coordinates each (dim - 1 for a
         kind placed by its horizontal position)."""
-        n = PROBE_KINDS[kind].coords(dim)
-        return [_probe_point(f"probes.{kind}[{k}]", p, n) for k, p in enumerate(getattr(self, kind))]
+        axes = AXIS_NAMES[dim][:PROBE_KINDS[kind].coords(dim)]
+        return [_probe_point(f"probes.{kind}[{k}]", p, axes) for k, p in enumerate(getattr(self, kind))]
 
     def velocity_points(self, dim: int) -> list[list[float]]:
         return self.points("velocity", dim)
@@ -314,12 +315,14 @@ ProbesConfig.__module__ = __name__   # (pickled configurations, e.g. a Dask swee
 ProbesConfig.__doc__ = _ProbeSettings.__doc__
 
 
-def _probe_point(name: str, point, n: int) -> list[float]:
+def _probe_point(name: str, point, axes: tuple[str, ...]) -> list[float]:
+    """A probe position: one finite number per axis of ``axes`` (a bare number for one axis)."""
+    n = len(axes)
     values = [point] if n == 1 and not isinstance(point, (list, tuple)) else point
     if not isinstance(values, (list, tuple)) or len(values) != n or any(
             isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in values):
-        raise ConfigError(f"{name} = {point!r} must be {n} finite number(s) "
-                         f"({'x' if n == 1 else '[x, y]' if n == 2 else '[x, y, z]'} in this dimension)")
+        form = axes[0] if n == 1 else "[" + ", ".join(axes) + "]"
+        raise ConfigError(f"{name} = {point!r} must be {n} finite number(s) ({form} in this dimension)")
     return [float(v) for v in values]
 
 

@@ -220,8 +220,9 @@ def resolve(cfg, particles) -> dict[str, Any]:
     from .profiles import profile_options
 
     values = {name: _from_case(opt, cfg, particles) for name, opt in OPTIONS.items()}
+    overrides = {k: _padded(OPTIONS[k], v) if k in OPTIONS else v for k, v in cfg.core.items()}
     layers = [(f"physics.profile = {cfg.physics.profile!r} sets core option", profile_options(cfg)),
-              ("core", dict(cfg.core))]
+              ("core", overrides)]
     for label, layer in layers:
         for key, value in layer.items():
             if key not in OPTIONS:
@@ -237,6 +238,13 @@ def resolve(cfg, particles) -> dict[str, Any]:
     return values
 
 
+def _padded(opt: CoreOption, value):
+    """A per-axis override given for the first axes only (e.g. [1, 0] in 2D): the rest default."""
+    if opt.size and isinstance(value, list) and len(value) < opt.size:
+        return list(value) + opt.core_default[len(value):]
+    return value
+
+
 def check_overrides(overrides: dict) -> None:
     """The [core] table of a case: known option names and values of the option's type (the ranges
     are checked with the resolved values, in resolve)."""
@@ -248,8 +256,9 @@ def check_overrides(overrides: dict) -> None:
         opt = OPTIONS[key]
         integral = opt.type in ("int", "flag", "choice")
         items = value if opt.size and isinstance(value, list) else [value]
-        if opt.size and not isinstance(value, list):
-            raise ConfigError(f"core.{key} = {value!r} must be a list of {opt.size} numbers")
+        if opt.size and not (isinstance(value, list) and 1 <= len(value) <= opt.size):
+            raise ConfigError(f"core.{key} = {value!r} must be a list of 1 to {opt.size} numbers (one per axis; "
+                              f"the missing ones take the default)")
         for v in items:
             if isinstance(v, bool) or not (isinstance(v, int) if integral else isinstance(v, (int, float))):
                 raise ConfigError(f"core.{key} = {value!r} must be {'an integer' if integral else 'a number'}")
