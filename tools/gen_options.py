@@ -182,8 +182,7 @@ def options_source(options: list[dict], relations: str) -> str:
             "    integer :: k",
             "",
             "    ierr = 0",
-            "    errmsg = ''",
-            "    k = 0"]
+            "    errmsg = ''"]
     for o in options:
         out += _check(o)
     out += ["  end subroutine options_check_fields",
@@ -210,11 +209,12 @@ def options_source(options: list[dict], relations: str) -> str:
             "",
             "end module sph_options",
             ""]
-    return "\n".join(_wrap(line) for line in out)
+    return "\n".join(wrap_fortran(line) for line in out)
 
 
-def _wrap(line: str, width: int = 130) -> str:
-    """Fortran free form: continue a long line (outside a string) with '&'."""
+def wrap_fortran(line: str, width: int = 130) -> str:
+    """Fortran free form: continue a long generated line with '&', cut after the last comma or space
+    before the width that lies outside a string literal (also used by gen_specialisations)."""
     if len(line) <= width or line.lstrip().startswith("!"):
         return line
     # cut after the last comma or space before the width that is outside a string literal
@@ -227,7 +227,7 @@ def _wrap(line: str, width: int = 130) -> str:
             cut = k
     if cut < 0:
         return line
-    return line[:cut + 1].rstrip() + " &\n" + _wrap(" " * (indent + 2) + line[cut + 1:].lstrip(), width)
+    return line[:cut + 1].rstrip() + " &\n" + wrap_fortran(" " * (indent + 2) + line[cut + 1:].lstrip(), width)
 
 
 def write(table: Path, relations: Path, output: Path) -> None:

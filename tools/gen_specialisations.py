@@ -24,6 +24,8 @@ try:
 except ImportError:   # Python 3.10
     import tomli as tomllib
 
+from gen_options import wrap_fortran as _wrap  # noqa: E402  (one line-continuation rule for the generated Fortran)
+
 INCLUDE = re.compile(r"^(\s*)include\s+'([^']+)'\s*$", re.IGNORECASE)
 
 
@@ -92,22 +94,6 @@ def direct_reads(body: list[str], rule: dict) -> list[str]:
             line = re.sub(rf"\b{name}\((k0 \+ l|k), a\)", lambda m, t=template: t.replace("{k}", m.group(1)), line)
         out.append(line)
     return out
-
-
-def _wrap(line: str, width: int = 130) -> str:
-    """Continues a long generated line (the call lists) with Fortran's '&'."""
-    if len(line) <= width or line.lstrip().startswith("!"):
-        return line
-    indent = len(line) - len(line.lstrip()) + 4
-    parts, cur = [], line
-    while len(cur) > width:
-        cut = cur.rfind(", ", 0, width - 2)
-        if cut < indent:
-            break
-        parts.append(cur[:cut + 1] + " &")
-        cur = " " * indent + cur[cut + 2:]
-    parts.append(cur)
-    return "\n".join(parts)
 
 
 def resolve_axes(axes: dict, options_table: Path | None) -> dict:

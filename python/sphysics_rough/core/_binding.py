@@ -110,7 +110,7 @@ class CoreSolver:
         """Defines the probes: one kind code (sph_probes) and one position (up to 3 coordinates,
         the kind's own first) per probe; returns the number of values per sample row."""
         n = len(kinds)
-        xyz = np.zeros((max(1, n), 3))
+        xyz = np.zeros((max(1, n), core_schema.MAX_DIM))
         for k, pos in enumerate(positions):
             xyz[k, :len(pos)] = pos
         codes = np.asarray(list(kinds) or [0], dtype=np.int32)

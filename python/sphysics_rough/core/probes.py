@@ -89,14 +89,6 @@ class ProbeRecorder:
     def for_case(cls, core, cfg: CaseConfig) -> "ProbeRecorder | None":
         return cls(core, cfg) if cfg.probes.defined else None
 
-    @property
-    def velocity(self) -> np.ndarray:
-        return self.positions["velocity"]
-
-    @property
-    def wave(self) -> np.ndarray:
-        return self.positions["wave"]
-
     # -- file ---------------------------------------------------------------------------
     def open(self, path: str | Path) -> None:
         """Starts the probe file (replacing an earlier one), or, after :meth:`restore_state`,

@@ -75,30 +75,39 @@ class CoreOption:
             return (1.0 if factor is None else float(factor)) * float(values[other])
         return b
 
-    def rule(self, values: dict | None = None) -> str:
-        """The allowed values in words, as the error messages give them."""
+    def rule(self, values: dict) -> str:
+        """The allowed values in words, as the error messages give them (relative bounds evaluated
+        with the other options' ``values``)."""
         if self.type == "choice":
             return "one of " + ", ".join(f"{c} ({code})" for c, code in self.choices.items())
         if self.type == "flag":
             return "0 or 1"
-        lo = self.lo if values is None or not isinstance(self.lo, str) else self.bound("lo", values)
-        hi = self.hi if values is None or not isinstance(self.hi, str) else self.bound("hi", values)
-        fmt = (lambda b: b if isinstance(b, str) else f"{b:g}")
+        lo, hi = self.bound("lo", values), self.bound("hi", values)
         left = "(" if self.lo_open or lo is None else "["
         right = ")" if self.hi_open or hi is None else "]"
-        text = f"in {left}{'-inf' if lo is None else fmt(lo)}, {'inf' if hi is None else fmt(hi)}{right}"
+        text = f"in {left}{'-inf' if lo is None else f'{lo:g}'}, {'inf' if hi is None else f'{hi:g}'}{right}"
         return text + (f" {self.unit}" if self.unit else "")
+
+    def check_type(self, value, where: str, *, partial: bool = False) -> None:
+        """ConfigError naming ``where`` unless ``value`` is of the option's kind: an integer (int,
+        flag, choice) or a number, and for an array a list of ``size`` of them (``partial``: 1 to
+        ``size``, the first axes of an override)."""
+        if self.size:
+            n_ok = isinstance(value, (list, tuple)) and (1 <= len(value) <= self.size if partial
+                                                          else len(value) == self.size)
+            if not n_ok:
+                count = f"1 to {self.size}" if partial else f"{self.size}"
+                raise ConfigError(f"{where} = {value!r} must be a list of {count} numbers"
+                                  + (" (one per axis; the missing ones take the default)" if partial else ""))
+        integral = self.type in ("int", "flag", "choice")
+        for v in (value if self.size else [value]):
+            if isinstance(v, bool) or not (isinstance(v, int) if integral else isinstance(v, (int, float))):
+                raise ConfigError(f"{where} = {value!r} must be {'an integer' if integral else 'a number'}")
 
     def check(self, value, values: dict, where: str) -> None:
         """ConfigError naming ``where`` unless ``value`` is allowed (each component of an array)."""
-        items = value if self.size else [value]
-        if self.size and (not isinstance(value, (list, tuple)) or len(value) != self.size):
-            raise ConfigError(f"{where} = {value!r} must be a list of {self.size} numbers")
-        for v in items:
-            integral = self.type in ("int", "flag", "choice")
-            ok_type = (isinstance(v, int) if integral else isinstance(v, (int, float))) and not isinstance(v, bool)
-            if not ok_type:
-                raise ConfigError(f"{where} = {value!r} must be {'an integer' if integral else 'a number'}")
+        self.check_type(value, where)
+        for v in (value if self.size else [value]):
             if self.type == "choice":
                 ok = v in self.choices.values()
             elif self.type == "flag":
@@ -110,6 +119,13 @@ class CoreOption:
                 ok = ok and (hi is None or (v < hi if self.hi_open else v <= hi))
             if not ok:
                 raise ConfigError(f"{where} = {value!r} is out of range: must be {self.rule(values)}")
+
+    def padded(self, value):
+        """A per-axis value given for the first axes only (a 2D domain, [1, 0] in a [core] table):
+        the other axes take the default."""
+        if self.size and isinstance(value, (list, tuple)) and len(value) < self.size:
+            return list(value) + self.core_default[len(value):]
+        return value
 
 
 def _load() -> dict[str, CoreOption]:
@@ -147,9 +163,9 @@ def config_meta(path: str) -> dict:
 
 
 # -- the rules of the derived options (core_options.toml: value = "<rule>") ------------------------
-def _pad(values, fill=0.0) -> list:
-    values = [v.item() if hasattr(v, "item") else v for v in values]
-    return list(values) + [fill] * (MAX_DIM - len(values))
+def _plain(values) -> list:
+    """Python numbers (a ParticleSet holds numpy ones)."""
+    return [v.item() if hasattr(v, "item") else v for v in values]
 
 
 def _side_walls(cfg) -> bool:
@@ -167,11 +183,12 @@ def _wall_drag(cfg) -> bool:
 
 
 DERIVED: dict[str, Callable[[Any, Any], Any]] = {
-    "gravity": lambda cfg, ps: _pad(cfg.gravity_vector),
-    "periodic": lambda cfg, ps: _pad([int(p) for p in ps.periodic], 0),
+    # (per-axis rules give dim components; the other axes take the default)
+    "gravity": lambda cfg, ps: list(cfg.gravity_vector),
+    "periodic": lambda cfg, ps: [int(p) for p in _plain(ps.periodic)],
     "symmetry_axis": lambda cfg, ps: int(ps.symmetry_axis),
-    "domain_min": lambda cfg, ps: _pad([float(v) for v in ps.domain_min]),
-    "domain_max": lambda cfg, ps: _pad([float(v) for v in ps.domain_max]),
+    "domain_min": lambda cfg, ps: [float(v) for v in _plain(ps.domain_min)],
+    "domain_max": lambda cfg, ps: [float(v) for v in _plain(ps.domain_max)],
     "dt_min": lambda cfg, ps: min(1e-9, 0.5 * cfg.time.dt),
     # the modified SPS's mixing length is limited by the side walls' faces at y = 0 and y = width;
     # a symmetry plane is no wall
@@ -204,11 +221,13 @@ def _from_case(opt: CoreOption, cfg, ps):
         v = _attribute(cfg, opt.field)
     else:
         return opt.core_default
+    if opt.size:
+        return opt.padded(v)
     if opt.type == "choice":
         return opt.choices[v]
-    if opt.type == "flag" and not opt.size:
+    if opt.type == "flag":
         return int(v)
-    if opt.type == "real" and not opt.size:
+    if opt.type == "real":
         return float(v)
     return v
 
@@ -220,29 +239,18 @@ def resolve(cfg, particles) -> dict[str, Any]:
     from .profiles import profile_options
 
     values = {name: _from_case(opt, cfg, particles) for name, opt in OPTIONS.items()}
-    overrides = {k: _padded(OPTIONS[k], v) if k in OPTIONS else v for k, v in cfg.core.items()}
-    layers = [(f"physics.profile = {cfg.physics.profile!r} sets core option", profile_options(cfg)),
-              ("core", overrides)]
-    for label, layer in layers:
-        for key, value in layer.items():
-            if key not in OPTIONS:
-                raise ConfigError(f"{label}.{key}: no such core option: valid names are {', '.join(OPTIONS)}"
-                                  if label == "core" else f"{label} {key!r}, which does not exist")
-            values[key] = value
+    profile = profile_options(cfg)
+    for key in profile:   # (the [core] table's names were checked with the configuration)
+        if key not in OPTIONS:
+            raise ConfigError(f"physics.profile = {cfg.physics.profile!r} sets core option {key!r}, which does not exist")
+    values.update(profile)
+    values.update({k: OPTIONS[k].padded(v) for k, v in cfg.core.items()})
     where = {key: f"core option {key}" for key in OPTIONS}
-    where.update({key: f"core option {key} (set by physics.profile = {cfg.physics.profile!r})"
-                  for key in layers[0][1]})
+    where.update({key: f"core option {key} (set by physics.profile = {cfg.physics.profile!r})" for key in profile})
     where.update({key: f"core.{key}" for key in cfg.core})
     for key in list(cfg.core) + [k for k in OPTIONS if k not in cfg.core]:   # the user's overrides first
         OPTIONS[key].check(values[key], values, where[key])
     return values
-
-
-def _padded(opt: CoreOption, value):
-    """A per-axis override given for the first axes only (e.g. [1, 0] in 2D): the rest default."""
-    if opt.size and isinstance(value, list) and len(value) < opt.size:
-        return list(value) + opt.core_default[len(value):]
-    return value
 
 
 def check_overrides(overrides: dict) -> None:
@@ -253,15 +261,7 @@ def check_overrides(overrides: dict) -> None:
     for key, value in overrides.items():
         if key not in OPTIONS:
             raise ConfigError(f"core.{key}: no such core option: valid names are {', '.join(OPTIONS)}")
-        opt = OPTIONS[key]
-        integral = opt.type in ("int", "flag", "choice")
-        items = value if opt.size and isinstance(value, list) else [value]
-        if opt.size and not (isinstance(value, list) and 1 <= len(value) <= opt.size):
-            raise ConfigError(f"core.{key} = {value!r} must be a list of 1 to {opt.size} numbers (one per axis; "
-                              f"the missing ones take the default)")
-        for v in items:
-            if isinstance(v, bool) or not (isinstance(v, int) if integral else isinstance(v, (int, float))):
-                raise ConfigError(f"core.{key} = {value!r} must be {'an integer' if integral else 'a number'}")
+        OPTIONS[key].check_type(value, f"core.{key}", partial=True)
 
 
 def apply(options, values: dict[str, Any]) -> None:

@@ -330,23 +330,29 @@ class DaskExecutor:
 
 
 # -- a study -----------------------------------------------------------------------------------------
+def recorded(jobs: list[Job], done: Callable[[Job, dict], bool] | None = None) -> dict[int, dict]:
+    """The rows already recorded in the jobs' folders that ``done(job, row)`` accepts (default:
+    status "ok"), by the job's index: what a study does not run again."""
+    done = done or (lambda job, row: row.get("status") == "ok")
+    out = {}
+    for k, job in enumerate(jobs):
+        row = read_result(job.run_dir)
+        if row is not None and done(job, row):
+            out[k] = row
+    return out
+
+
 def run_study(jobs: Iterable[Job], executor, *, done: Callable[[Job, dict], bool] | None = None,
               on_row: Callable[[Job, dict], None] | None = None, progress: bool = False) -> list[dict]:
     """Runs the jobs that have no accepted result yet and returns every job's row, in plan order.
     ``done(job, row)`` decides whether a recorded row stands (default: status "ok"); ``on_row``
     sees each row as it arrives (and the recorded ones first), e.g. to rewrite a table."""
     jobs = list(jobs)
-    done = done or (lambda job, row: row.get("status") == "ok")
-    rows: dict[int, dict] = {}
-    todo = []
-    for k, job in enumerate(jobs):
-        recorded = read_result(job.run_dir)
-        if recorded is not None and done(job, recorded):
-            rows[k] = recorded
-            if on_row is not None:
-                on_row(job, recorded)
-        else:
-            todo.append(k)
+    rows = recorded(jobs, done)
+    todo = [k for k in range(len(jobs)) if k not in rows]
+    if on_row is not None:
+        for k in sorted(rows):
+            on_row(jobs[k], rows[k])
     by_key = {(jobs[k].hash or jobs[k].label): k for k in todo}
 
     def arrived(row: dict) -> None:
@@ -367,13 +373,12 @@ def main(argv: list[str] | None = None) -> int:
     if len(argv) != 2 or argv[0] != "--run-job":
         print("usage: python -m sphysics_rough.studies.engine --run-job JOB.json", file=sys.stderr)
         return 2
-    job = Job.from_dict(json.loads(Path(argv[1]).read_text()))
-    row = run_job(job)
-    return 0 if row is not None else 1
+    run_job(Job.from_dict(json.loads(Path(argv[1]).read_text())))   # (its row goes to result.json)
+    return 0
 
 
 __all__ = ["Job", "run_job", "run_study", "InlineExecutor", "SubprocessExecutor", "DaskExecutor", "dask_client",
-           "available_cores", "read_result", "write_result", "empty_row", "RESULT_FILE"]
+           "available_cores", "read_result", "recorded", "write_result", "empty_row", "RESULT_FILE"]
 
 if __name__ == "__main__":
     sys.exit(main())

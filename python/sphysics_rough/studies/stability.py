@@ -132,25 +132,22 @@ def edge_config(edge: Edge):
     return load_case(BASE_CASE, overrides=overrides)
 
 
-def edge_job(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS):
-    """The edge as a job of the study engine: no folder, diagnostics at 8 times, a step cap; a
-    configuration the validation refuses is a job with its error (run_edge calls it rejected)."""
+def edge_job(edge: Edge, cfg, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS):
+    """The edge as a job of the study engine: no folder, diagnostics at 8 times, a step cap. ``cfg``:
+    its configuration, or the ValueError the validation raised (a job with that error, which
+    run_edge calls rejected)."""
     from .engine import Job
-    try:
-        config, error = edge_config(edge).to_dict(), ""
-    except ValueError as exc:
-        config, error = {}, str(exc)
+    config, error = ({}, str(cfg)) if isinstance(cfg, ValueError) else (cfg.to_dict(), "")
     return Job(label=edge.label, config=config, threads=1, until=run_time, max_steps=max_steps, chunks=8,
                error=error)
 
 
-def classify(edge: Edge, row: dict) -> Outcome:
-    """The reducer: an engine row (with its diagnostics) -> the edge's outcome."""
+def classify(edge: Edge, cfg, row: dict) -> Outcome:
+    """The reducer: an engine row (with its diagnostics) of the edge's configuration -> its outcome."""
     if row["failure"] == "input":
         return Outcome(edge, "rejected", row["error"], wall=0.0 if math.isnan(row["wall_s"]) else row["wall_s"])
     diag = row["diagnostics"]
     first = diag.iloc[0]
-    cfg = edge_config(edge)
     gmag = math.sqrt(sum(c * c for c in cfg.gravity_vector))
     scale = first["max_speed"] + math.sqrt(gmag * cfg.h_swl)
     out = Outcome(edge, "stable", particles=row["particles"], steps=row["steps"], time=row["simulated_s"])
@@ -171,8 +168,12 @@ def classify(edge: Edge, row: dict) -> Outcome:
 def run_edge(edge: Edge, run_time: float = RUN_TIME, max_steps: int = MAX_STEPS) -> Outcome:
     """Runs one edge on one thread (the study engine, in this process) and classifies the result."""
     from .engine import InlineExecutor, run_study
-    row = run_study([edge_job(edge, run_time, max_steps)], InlineExecutor())[0]
-    return classify(edge, row)
+    try:
+        cfg = edge_config(edge)
+    except ValueError as exc:
+        cfg = exc
+    row = run_study([edge_job(edge, cfg, run_time, max_steps)], InlineExecutor())[0]
+    return classify(edge, cfg, row)
 
 
 def markdown_table(outcomes: list[Outcome]) -> str:

@@ -230,7 +230,8 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     rows: dict[str, dict] = {}
     # a recorded row stands if it succeeded, or failed and the sweep does not retry failures
     accepted = (lambda job, row: row.get("status") == "ok" or not retry_failed)
-    todo = {job.hash for job in jobs if (row := studies.read_result(job.run_dir)) is None or not accepted(job, row)}
+    done_before = studies.recorded(jobs, accepted)
+    todo = {job.hash for k, job in enumerate(jobs) if k not in done_before}
 
     def write_table():
         frame = results_frame(runs, rows, param_names, run_dir_root=runs_dir)
@@ -251,9 +252,8 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
               f"recorded ({invalid} invalid) -> {out}", file=sys.stderr, flush=True)
     studies.run_study(jobs, studies.DaskExecutor(client, scheduler, workers, threads, name="sweep"),
                       done=accepted, on_row=on_row, progress=progress)
-    tasks = [h for h in todo if not next(j for j in jobs if j.hash == h).error]
     frame = write_table()
-    frame.attrs["submitted"] = len(tasks)
+    frame.attrs["submitted"] = sum(1 for job in jobs if job.hash in todo and not job.error)
     if figures:
         plot_sweep(frame, param_names, out / "figures")
     return frame
