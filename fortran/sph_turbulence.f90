@@ -4,7 +4,8 @@
 !>   tau/rho = 2 nu_t (S - tr(S) I / dim) - (2/3) C_I dl^2 |S|^2 I.
 !> Standard SPS: l = C_s dl. This project's modified SPS (docs/turbulence.md):
 !>   l = max(C_s dl, f l_m(z)),  l_m / H = kappa xi sqrt(1 - xi) / (1 + pi Pi xi sin(pi xi)),
-!>   xi = (z - z_datum) / H in (0, 1) (Nezu & Rodi 1986), l_m = 0 outside,
+!>   xi = (z - z_datum) / H in (0, 1) (Nezu & Rodi 1986), l_m = 0 outside; optionally
+!>   l >= l_c in the roughness layer z_c - depth <= z <= z_c (sps_canopy_length),
 !> so that near the bed and below the surface the closure carries the Reynolds stress of
 !> eddies the particle spacing cannot resolve. The mixing-length part uses the strain rate
 !> averaged over the kernel (Shepard): a mixing-length model is a model of the mean shear,
@@ -76,6 +77,11 @@ contains
       p%nu_t(i) = l * l * smag
       if (modified) then
         lm = opt%sps_blend * mixing_length(p%pos(d, i), opt%sps_datum, opt%sps_depth, opt%sps_wake)
+        ! the roughness layer: eddies of the size of the crest's protrusion mix the fluid between
+        ! the elements (a constant mixing length, Nikora et al. 2004), so the stress reaches below
+        ! the datum instead of ending there
+        if (p%pos(d, i) >= opt%sps_canopy_z(1) .and. p%pos(d, i) <= opt%sps_canopy_z(2)) &
+          lm = max(lm, opt%sps_canopy_length)
         ! a side wall bounds the eddies as the bed does: l_m <= kappa x the distance to it (3D)
         if (d == 3) lm = min(lm, kappa * max(min(p%pos(2, i) - opt%sps_wall_y_lo, opt%sps_wall_y_hi - p%pos(2, i)), &
                                              0.0_wp))

@@ -277,3 +277,42 @@ def test_synchronised_verlet_carries_the_corrections_to_both_histories():
     assert abs(rho.mean() / 1000.0 - 1.0) < 0.03
     # the two chains agree to a small fraction of the hydrostatic density range
     assert np.percentile(np.abs(rho - rho_prev), 99) < 2.0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_roughness_layer_mixing_length_floors_the_nezu_rodi_length_in_its_band(dim):
+    # l = max(f l_m, l_c) for z_lo <= z <= z_hi, l = f l_m elsewhere (docs/turbulence.md)
+    cfg = shear_case(dim, "sps_modified")
+    l_c, band = 0.011, (0.02, 0.06)
+    cfg.core.update({"sps_canopy_length": l_c, "sps_canopy_z": list(band)})
+    sim = sr.Simulation(cfg)
+    gamma, depth = 2.0, cfg.geometry.fill_depth
+    fluid = sim.view("kind") == 0
+    sim.view("vel")[0, fluid] = gamma * (sim.view("pos")[-1, fluid] - 0.5 * depth)
+    sim.run(until=2e-7, output_every=2e-7, progress=False)
+    z = sim.view("pos")[-1]
+    interior = fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    xi = z[interior] / depth
+    lm = depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
+    inside = (z[interior] >= band[0]) & (z[interior] <= band[1])
+    length = np.where(inside, np.maximum(lm, l_c), lm)
+    assert np.any(inside & (lm < l_c)) and np.any(inside & (lm > l_c))   # both branches are seen
+    nu_t = sim.view("nu_t")[interior]
+    s_avg = nu_t[~inside] / lm[~inside] ** 2              # the kernel-averaged |S| (linear shear: gamma)
+    assert np.allclose(s_avg, gamma, rtol=0.03)
+    assert np.allclose(nu_t, length**2 * gamma, rtol=0.03)
+    raised = inside & (lm < l_c / 1.2)                       # clearly above the plain mixing length
+    assert np.any(raised) and np.all(nu_t[raised] > 1.2 * lm[raised] ** 2 * gamma)
+
+
+def test_roughness_layer_mixing_length_of_a_condition_case():
+    from sphysics_rough.model.cases import load_case
+    from sphysics_rough.model.geometry import generate
+    cfg = load_case("condition8", overrides={"physics.sps_canopy": 1.0})
+    d = cfg.bed.sphere_diameter
+    assert cfg.crest - cfg.datum == pytest.approx(0.25 * d)
+    opts = cfg.core_options(generate(cfg))
+    assert opts["sps_canopy_length"] == pytest.approx(0.41 * 0.25 * d)
+    assert opts["sps_canopy_z"] == pytest.approx([cfg.crest - 0.5 * d, cfg.crest])
+    off = load_case("condition8")
+    assert off.physics.sps_canopy == 0.0 and off.core_options(generate(off))["sps_canopy_length"] == 0.0

@@ -196,6 +196,10 @@ class PhysicsConfig(_Section):
     sps_ci: float = _core_field("physics.sps_ci", 0.0066)
     sps_blend: float = _core_field("physics.sps_blend", 1.0)
     sps_wake: float = _core_field("physics.sps_wake", 0.2)
+    sps_canopy: float = _field(0.0, lo=0.0, hi=10.0, doc="modified SPS: mixing length in the roughness layer, in "
+                               "kappa (z_crest - z_datum) (Nikora et al. 2004); 0: none below the datum")
+    sps_canopy_depth: float = _field(0.5, lo=0.0, hi=2.0, doc="modified SPS: how deep below the crest the roughness "
+                                     "layer's mixing length reaches [sphere diameters]")
     sps_side_walls: bool = _field(True, doc="modified SPS in 3D: the mixing length is at most kappa x the distance "
                                             "to the nearer side wall (docs/three-d.md)")
     tensile_correction: bool = _field(False, doc="Monaghan (2000) tensile correction, W(dx); the sphysics-2.2 "
@@ -373,6 +377,14 @@ class CaseConfig:
             return 0.0
         from .roughness import datum_z
         return datum_z(self.bed.sphere_diameter, self.bed.layers, self.bed.datum_below_crest)
+
+    @property
+    def crest(self) -> float:
+        """z of the roughness crest (the top of the spheres); the datum where there are none."""
+        if self.geometry.type != "rough_channel" or self.bed.type == "flat":
+            return self.datum
+        from .roughness import crest_z
+        return crest_z(self.bed.sphere_diameter, self.bed.layers)
 
     @property
     def surface(self) -> float:

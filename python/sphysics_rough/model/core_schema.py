@@ -29,6 +29,8 @@ except ModuleNotFoundError:  # pragma: no cover
 
 from ..errors import ConfigError
 
+KAPPA = 0.41    # von Karman's constant, as in the core (sph_turbulence)
+
 TABLE = Path(__file__).resolve().parent / "core_options.toml"
 #: the core's array length of per-axis options (sph_kinds max_dim)
 MAX_DIM = 3
@@ -178,6 +180,11 @@ def _bed_drag(cfg) -> bool:
     return cfg.geometry.type == "rough_channel" and cfg.bed.type in ("drag", "spheres+drag") and cfg.bed.drag_cd > 0
 
 
+def _canopy_mixing(cfg) -> bool:
+    return (cfg.physics.viscosity == "sps_modified" and cfg.physics.sps_canopy > 0
+            and cfg.geometry.type == "rough_channel" and cfg.crest > cfg.datum)
+
+
 def _wall_drag(cfg) -> bool:
     return cfg.geometry.type == "rough_channel" and cfg.dim == 3 and cfg.bed.wall_drag_cd > 0
 
@@ -195,6 +202,12 @@ DERIVED: dict[str, Callable[[Any, Any], Any]] = {
     "sps_wall_y_lo": lambda cfg, ps: 0.0 if _side_walls(cfg) else -_HUGE,
     "sps_wall_y_hi": lambda cfg, ps: ((1e300 if cfg.geometry.symmetry_y else cfg.geometry.width)
                                       if _side_walls(cfg) else _HUGE),
+    # the roughness layer's mixing length (Nikora et al. 2004): constant kappa (z_crest - z_datum)
+    # times physics.sps_canopy, from sps_canopy_depth diameters below the crest up to the crest
+    "sps_canopy_length": lambda cfg, ps: (cfg.physics.sps_canopy * KAPPA * (cfg.crest - cfg.datum)
+                                          if _canopy_mixing(cfg) else 0.0),
+    "sps_canopy_z": lambda cfg, ps: ([cfg.crest - cfg.physics.sps_canopy_depth * cfg.bed.sphere_diameter, cfg.crest]
+                                     if _canopy_mixing(cfg) else [0.0, 0.0]),
     "drag_cd": lambda cfg, ps: cfg.bed.drag_cd if _bed_drag(cfg) else 0.0,
     "wall_drag_cd": lambda cfg, ps: cfg.bed.wall_drag_cd if _wall_drag(cfg) else 0.0,
     # 0: one particle spacing
