@@ -48,7 +48,8 @@ METRICS: dict[str, tuple[tuple[str, ...], Callable[[RunContext], dict]]] = {}
 # axis labels of the figures (a column without one is labelled by its name)
 LABELS = {"bulk_u": "bulk velocity U [m/s]", "bulk_u_error": "U / U(Table 3.1) - 1",
           "u_star": "u*_total [m/s]", "profile_rmse": "profile RMSE vs rough log law [m/s]",
-          "profile_rmse_rel": "profile RMSE / U(Table 3.1)", "particle_steps_per_s": "particle-steps/s"}
+          "profile_rmse_rel": "profile RMSE / U(Table 3.1)",
+          "profile_rmse_core_rel": "profile RMSE over 0.1-0.9 h / U(Table 3.1)", "particle_steps_per_s": "particle-steps/s"}
 
 
 def metric(*columns: str):
@@ -105,15 +106,15 @@ def uniform_flow_metrics(ctx: RunContext) -> dict:
             "u_star_error": s["u_star_total"] / fl.measured_u_star - 1.0 if fl.measured_u_star > 0 else NAN}
 
 
-@metric("profile_rmse", "profile_rmse_rel")
+@metric("profile_rmse", "profile_rmse_rel", "profile_rmse_core_rel")
 def log_law_profile_rmse(ctx: RunContext) -> dict:
     """RMS difference [m/s] between the time-averaged velocity profile (layers of one dx, from
     the datum to the surface) and the rough log law with the table's u* and ks (the case's
     u* = sqrt(g h S) and ks where the table gives none); _rel divides it by the measured U
-    (else the simulated bulk velocity)."""
+    (else the simulated bulk velocity); _core_rel is the same over 0.1 h <= y <= 0.9 h only."""
     cfg = ctx.config
     if not _is_channel(cfg):
-        return {"profile_rmse": NAN, "profile_rmse_rel": NAN}
+        return {"profile_rmse": NAN, "profile_rmse_rel": NAN, "profile_rmse_core_rel": NAN}
     fl = cfg.flow
     u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
     ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
@@ -121,7 +122,12 @@ def log_law_profile_rmse(ctx: RunContext) -> dict:
     prof = prof[(prof.y > 0) & (prof.y <= cfg.geometry.fill_depth)]
     if prof.empty:
         raise ValueError("no profile layer between the datum and the surface")
-    diff = prof.u.to_numpy() - uniform_flow.rough_log_law(prof.y.to_numpy(), u_star, ks)
+    y = prof.y.to_numpy()
+    diff = prof.u.to_numpy() - uniform_flow.rough_log_law(y, u_star, ks)
     rmse = float(np.sqrt(np.mean(diff * diff)))
+    core = (y >= 0.1 * cfg.geometry.fill_depth) & (y <= 0.9 * cfg.geometry.fill_depth)
+    rmse_core = float(np.sqrt(np.mean(diff[core] ** 2))) if core.any() else NAN
     scale = fl.measured_u if fl.measured_u > 0 else float(prof.u.mean())
-    return {"profile_rmse": rmse, "profile_rmse_rel": rmse / scale if scale > 0 and math.isfinite(scale) else NAN}
+    ok = scale > 0 and math.isfinite(scale)
+    return {"profile_rmse": rmse, "profile_rmse_rel": rmse / scale if ok else NAN,
+            "profile_rmse_core_rel": rmse_core / scale if ok else NAN}

@@ -1,0 +1,141 @@
+#!/usr/bin/env python3
+"""The closure of a condition case without the particles: the steady, horizontally uniform
+flow that the modified SPS's mixing length and the drag layer give on a fine 1D grid,
+
+    0 = g S + d/dz [(nu0 + l(z)^2 |du/dz|) du/dz] - 0.5 C_D a_f(z) |u| u,
+
+u = 0 at the floor, no stress at the still surface; l(z) = max(C_s dx, f l_m(z), l_c in the
+roughness layer) as in sph_turbulence (the fluid fills the bed's pores, as the drag bed's
+particles do). What the closure alone predicts for U, the log-law fit and the profile RMSE:
+where the SPH run differs, the difference is the particles' (resolution, kernel smoothing,
+resolved fluctuations), not the model's.
+
+    python tools/column_model.py condition8 --set physics.sps_blend=1.5 physics.sps_canopy=1
+
+One line per case: U of the fluid above the datum against Table 3.1, the log-law fit (y <= 0.3 h,
+with offset, as the report's), the RMSE against the rough log law over the depth and over
+0.1-0.9 h. --profile FILE writes the profile (CSV).
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+
+import numpy as np
+import pandas as pd
+from scipy.linalg import solve_banded
+
+from sphysics_rough.instruments import analysis, reference
+from sphysics_rough.model.cases import load_case
+from sphysics_rough.model.core_schema import KAPPA
+from sphysics_rough.model.roughness import frontal_area_per_fluid_volume
+
+GRAVITY = 9.81
+
+
+def mixing_length(cfg, z: np.ndarray) -> np.ndarray:
+    """l(z) of the modified SPS for case cfg (2D: no side walls)."""
+    ph = cfg.physics
+    depth = cfg.geometry.fill_depth
+    xi = (z - cfg.datum) / depth
+    inside = (xi > 0) & (xi < 1)
+    xc = np.clip(xi, 0.0, 1.0)
+    lm = np.where(inside, depth * KAPPA * xc * np.sqrt(1 - xc) / (1 + math.pi * ph.sps_wake * xc * np.sin(math.pi * xc)),
+                  0.0)
+    lm = ph.sps_blend * lm
+    if ph.sps_canopy > 0 and cfg.crest > cfg.datum:
+        band = (z >= cfg.crest - ph.sps_canopy_depth * cfg.bed.sphere_diameter) & (z <= cfg.crest)
+        lm = np.where(band, np.maximum(lm, ph.sps_canopy * KAPPA * (cfg.crest - cfg.datum)), lm)
+    return np.maximum(lm, ph.sps_cs * cfg.geometry.dx)
+
+
+def solve(cfg, cells: int = 1400, iterations: int = 20000, tol: float = 1e-10) -> pd.DataFrame:
+    """Steady u(z) on cell centres from the floor to the still surface (Picard iteration of an
+    implicit pseudo-time step)."""
+    top = cfg.surface
+    dz = top / cells
+    z = (np.arange(cells) + 0.5) * dz
+    zf = np.arange(cells + 1) * dz                      # faces
+    lf = mixing_length(cfg, zf)
+    af = frontal_area_per_fluid_volume(z, cfg.bed.sphere_diameter, cfg.bed.layers) * cfg.bed.drag_fraction
+    af[z > cfg.crest] = 0.0
+    kd = 0.5 * cfg.bed.drag_cd * af
+    forcing = GRAVITY * math.sin(math.atan(cfg.physics.slope))
+    nu0 = cfg.physics.nu0
+    u = np.asarray(cfg.log_law_velocity(z), dtype=float)
+    u = np.where(np.isfinite(u), np.maximum(u, 0.0), 0.0)
+    dtau = 0.2                                           # pseudo-time step [s]; implicit: any size is stable
+    for _ in range(iterations):
+        grad = np.diff(np.concatenate(([0.0], u, [u[-1]]))) / dz      # at the faces, u(0) = 0 (ghost)
+        grad[0] = u[0] / (0.5 * dz)
+        nu = nu0 + lf**2 * np.abs(grad)
+        nu[-1] = 0.0                                     # no stress at the surface
+        lower = -dtau * nu[:-1] / dz**2                 # coefficient of u_{k-1}
+        upper = -dtau * nu[1:] / dz**2                  # of u_{k+1}
+        lower[0] = 0.0
+        diag = 1.0 + dtau * (nu[:-1] + nu[1:]) / dz**2 + dtau * kd * np.abs(u)
+        diag[0] += dtau * nu[0] / dz**2                  # the wall face at half a cell: 2 nu / dz^2
+        ab = np.zeros((3, cells))
+        ab[0, 1:] = upper[:-1]
+        ab[1] = diag
+        ab[2, :-1] = lower[1:]
+        new = solve_banded((1, 1), ab, u + dtau * forcing)
+        change = np.max(np.abs(new - u))
+        u = new
+        if change < tol:
+            break
+    return pd.DataFrame({"z": z, "y": z - cfg.datum, "u": u, "l": mixing_length(cfg, z), "a_f": af})
+
+
+def measures(cfg, prof: pd.DataFrame) -> dict:
+    """U, the log-law fit and the RMSE, as the run's report measures them (layers of one dx)."""
+    fl = cfg.flow
+    depth = cfg.geometry.fill_depth
+    dx = cfg.geometry.dx
+    above = prof[(prof.y > 0) & (prof.y <= depth)]
+    u_bulk = float(above.u.mean())
+    # the report samples layers of dx: average the fine profile in such layers
+    edges = np.arange(0.0, depth + 0.5 * dx, dx)
+    mid = 0.5 * (edges[1:] + edges[:-1])
+    layer_u = np.array([above.u[(above.y > a) & (above.y <= b)].mean() for a, b in zip(edges[:-1], edges[1:])])
+    inner = mid <= 0.3 * depth
+    fit = analysis.fit_log_law(mid[inner], layer_u[inner])
+    law = reference.rough_log_law(mid, fl.measured_u_star, fl.measured_ks)
+    core = (mid >= 0.1 * depth) & (mid <= 0.9 * depth)
+    rmse = float(np.sqrt(np.mean((layer_u - law) ** 2)))
+    rmse_core = float(np.sqrt(np.mean((layer_u[core] - law[core]) ** 2)))
+    canopy = prof[(prof.z > cfg.crest - 0.5 * cfg.bed.sphere_diameter) & (prof.y <= 0)]
+    return {"U": u_bulk, "U_error": u_bulk / fl.measured_u - 1, "u_star_fit": fit["u_star"], "ks_fit_mm": 1000 * fit["ks"],
+            "rmse_rel": rmse / fl.measured_u, "rmse_core_rel": rmse_core / fl.measured_u,
+            "u_datum": float(np.interp(0.0, prof.y, prof.u)), "u_canopy": float(canopy.u.mean()),
+            "umax_y_rel": float(prof.y[prof.u.idxmax()] / depth)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("case")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="case parameters, as for the case command")
+    ap.add_argument("--profile", help="write the profile to this CSV")
+    args = ap.parse_args(argv)
+    overrides = {}
+    for item in args.set:
+        key, _, value = item.partition("=")
+        try:
+            overrides[key] = float(value)
+        except ValueError:
+            overrides[key] = value
+    cfg = load_case(args.case, overrides=overrides)
+    prof = solve(cfg)
+    m = measures(cfg, prof)
+    print(" ".join(args.set) or "(case defaults)")
+    print(f"  U {m['U']:.4f} m/s ({m['U_error']:+.1%}), fit u* {m['u_star_fit']:.4f} m/s, ks {m['ks_fit_mm']:.1f} mm, "
+          f"RMSE {m['rmse_rel']:.1%} (0.1-0.9 h: {m['rmse_core_rel']:.1%}), u(datum) {m['u_datum']:.3f}, "
+          f"canopy {m['u_canopy']:.3f}, u_max at {m['umax_y_rel']:.2f} h")
+    if args.profile:
+        prof.to_csv(args.profile, index=False)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
