@@ -15,7 +15,7 @@ module sph_boundaries
   use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
   implicit none
   private
-  public :: boundary_update_due, domain_wrap, boundary_wall_velocity
+  public :: boundary_update_due, domain_wrap, boundary_wall_velocity, boundary_side_wall_slip
 
   interface
     !> The walls' ghost velocity, specialised per dimension and kernel (generated from
@@ -96,5 +96,27 @@ contains
     end if
     call wall_velocity_dispatch(p, g, ker, ierr)
   end subroutine boundary_wall_velocity
+
+  !> Free-slip side walls (3D): the wall particles beyond the faces y = y_face(1), y_face(2) and
+  !> above the floor z = 0 mirror the fluid's tangential velocity (x, z) instead of reversing it,
+  !> so the viscous terms see no wall shear there; the normal component stays reversed. A
+  !> hydraulically smooth glass wall then acts only through the side-wall friction law
+  !> (sph_roughness, wall_drag_cd: tau_w = 0.5 rho C u^2), a wall function where the particle
+  !> spacing cannot resolve the viscous wall layer.
+  subroutine boundary_side_wall_slip(p, y_face)
+    type(particles_t), intent(inout) :: p
+    real(wp), intent(in) :: y_face(2)
+    integer :: i
+    if (p%dim /= 3) return
+    !$omp parallel do default(none) shared(p, y_face) private(i)
+    do i = 1, p%n
+      if (p%kind(i) == kind_fluid .or. p%pos(3, i) < 0.0_wp) cycle
+      if (p%pos(2, i) < y_face(1) .or. p%pos(2, i) > y_face(2)) then
+        p%vel_visc(1, i) = -p%vel_visc(1, i)
+        p%vel_visc(3, i) = -p%vel_visc(3, i)
+      end if
+    end do
+    !$omp end parallel do
+  end subroutine boundary_side_wall_slip
 
 end module sph_boundaries

@@ -9,7 +9,7 @@ module sph_solver
   use sph_neighbours, only: grid_t, grid_init, grid_update
   use sph_forces, only: pair_params_t, forces_compute, pair_kind_of
   use sph_density_filter, only: shepard_filter
-  use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity
+  use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity, boundary_side_wall_slip
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final, &
                              integrator_verlet_update
   use sph_timestep, only: timestep_limit, explicit_viscous_number
@@ -201,6 +201,8 @@ contains
     if (ierr /= 0) then
       call no_specialisation('wall velocity', errmsg); return
     end if
+    if (s%opt%side_wall_slip == 1 .and. s%opt%wall_no_slip == 1) &
+      call boundary_side_wall_slip(s%particles, s%opt%side_wall_y)
     call lap(s, phase_wall_velocity, t)
     visc = s%opt%viscosity
     ! the modified SPS averages the strain rate of the previous evaluation in the pair loop

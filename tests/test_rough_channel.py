@@ -316,3 +316,37 @@ def test_roughness_layer_mixing_length_of_a_condition_case():
     assert opts["sps_canopy_z"] == pytest.approx([cfg.crest - 0.5 * d, cfg.crest])
     off = load_case("condition8")
     assert off.physics.sps_canopy == 0.0 and off.core_options(generate(off))["sps_canopy_length"] == 0.0
+
+
+@pytest.mark.parametrize("side_walls", ["no_slip", "free_slip"])
+def test_free_slip_side_walls_exert_no_viscous_shear_on_a_plug_flow(side_walls):
+    # a uniform stream along x between side walls: a no-slip wall brakes the fluid next to it,
+    # a free-slip wall does not (its shear then comes from the friction law alone)
+    cfg = sr.CaseConfig.from_dict({
+        "dim": 3,
+        "geometry": {"type": "periodic_channel", "dx": 0.005, "length": 0.06, "width": 0.06, "fill_depth": 0.06,
+                     "top_wall": True},
+        "bed": {"side_walls": side_walls},
+        "physics": {"viscosity": "laminar", "nu0": 1e-3, "gravity": [0.0, 0.0, 0.0], "c0": 5.0},
+        "time": {"dt": 1e-7, "end_time": 1e-6, "output_every": 1e-6}})
+    assert cfg.core_options(sr_generate(cfg))["side_wall_slip"] == (side_walls == "free_slip")
+    sim = sr.Simulation(cfg)
+    fluid = sim.view("kind") == 0
+    sim.view("vel")[0, fluid] = 0.1
+    sim.run(until=2e-7, output_every=2e-7, progress=False)
+    pos, acc = sim.view("pos"), sim.view("acc")
+    away = fluid & (pos[2] > 3 * cfg.h) & (pos[2] < cfg.geometry.fill_depth - 3 * cfg.h)
+    near_wall = away & ((pos[1] < cfg.geometry.dx) | (pos[1] > cfg.geometry.width - cfg.geometry.dx))
+    middle = away & (np.abs(pos[1] - 0.5 * cfg.geometry.width) < 2 * cfg.geometry.dx)
+    assert near_wall.any() and middle.any()
+    assert np.max(np.abs(acc[0, middle])) < 1e-6          # no shear in the plug
+    brake = -np.mean(acc[0, near_wall])
+    if side_walls == "no_slip":
+        assert brake > 0.1 * 1e-3 * 0.1 / cfg.geometry.dx**2     # about nu u / dx^2 (= 4 m/s2)
+    else:
+        assert abs(brake) < 1e-6
+
+
+def sr_generate(cfg):
+    from sphysics_rough.model.geometry import generate
+    return generate(cfg)

@@ -99,8 +99,17 @@ def measures(cfg, prof: pd.DataFrame) -> dict:
     edges = np.arange(0.0, depth + 0.5 * dx, dx)
     mid = 0.5 * (edges[1:] + edges[:-1])
     layer_u = np.array([above.u[(above.y > a) & (above.y <= b)].mean() for a, b in zip(edges[:-1], edges[1:])])
-    inner = mid <= 0.3 * depth
-    fit = analysis.fit_log_law(mid[inner], layer_u[inner])
+    # the log-law fit as the report's: the centreline probes' heights up to 0.3 h (each probe
+    # averages over its volume's height), else the layers
+    probes = np.asarray(cfg.probes.velocity, dtype=float).reshape(-1, cfg.dim)
+    if len(probes):
+        heights = np.unique(probes[:, -1]) - cfg.datum
+        half = 0.5 * (cfg.probes.volume_height or dx)
+        fit_y = heights[(heights > 0) & (heights <= 0.3 * depth)]
+        fit_u = np.array([prof.u[(prof.y >= y - half) & (prof.y <= y + half)].mean() for y in fit_y])
+    else:
+        fit_y, fit_u = mid[mid <= 0.3 * depth], layer_u[mid <= 0.3 * depth]
+    fit = analysis.fit_log_law(fit_y, fit_u, fit_offset=len(fit_y) >= 4)
     law = reference.rough_log_law(mid, fl.measured_u_star, fl.measured_ks)
     core = (mid >= 0.1 * depth) & (mid <= 0.9 * depth)
     rmse = float(np.sqrt(np.mean((layer_u - law) ** 2)))

@@ -248,6 +248,9 @@ class BedConfig(_Section):
     drag_fraction: float = _field(1.0, lo=0.0, hi=1.0, doc="share of the packing's frontal area in the drag")
     wall_drag_cd: float = _core_field("bed.wall_drag_cd", 0.0)
     wall_drag_thickness: float = _core_field("bed.wall_drag_thickness", 0.0)
+    side_walls: str = _field("no_slip", choices=("no_slip", "free_slip"), doc="3D channel side walls for the "
+                             "viscous terms: no_slip (the ghost velocity), or free_slip, their shear from the "
+                             "friction law wall_drag_cd only (a wall function for smooth walls, docs/three-d.md)")
 
 
 @dataclass

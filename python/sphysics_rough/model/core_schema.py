@@ -176,6 +176,12 @@ def _side_walls(cfg) -> bool:
             and not g.periodic_y)
 
 
+def _channel_3d(cfg) -> bool:
+    """A 3D channel with side walls (not periodic across)."""
+    g = cfg.geometry
+    return cfg.dim == 3 and g.type in ("periodic_channel", "rough_channel") and not g.periodic_y
+
+
 def _bed_drag(cfg) -> bool:
     return cfg.geometry.type == "rough_channel" and cfg.bed.type in ("drag", "spheres+drag") and cfg.bed.drag_cd > 0
 
@@ -208,6 +214,9 @@ DERIVED: dict[str, Callable[[Any, Any], Any]] = {
                                           if _canopy_mixing(cfg) else 0.0),
     "sps_canopy_z": lambda cfg, ps: ([cfg.crest - cfg.physics.sps_canopy_depth * cfg.bed.sphere_diameter, cfg.crest]
                                      if _canopy_mixing(cfg) else [0.0, 0.0]),
+    "side_wall_slip": lambda cfg, ps: int(_channel_3d(cfg) and cfg.bed.side_walls == "free_slip"),
+    "side_wall_y": lambda cfg, ps: ([0.0, 1e300 if cfg.geometry.symmetry_y else cfg.geometry.width]
+                                    if _channel_3d(cfg) and cfg.bed.side_walls == "free_slip" else [0.0, 0.0]),
     "drag_cd": lambda cfg, ps: cfg.bed.drag_cd if _bed_drag(cfg) else 0.0,
     "wall_drag_cd": lambda cfg, ps: cfg.bed.wall_drag_cd if _wall_drag(cfg) else 0.0,
     # 0: one particle spacing
