@@ -45,6 +45,8 @@ module sph_forces
     !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
     !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
     real(wp) :: nu_t_weight = 0.0_wp
+    !> the pair's eddy viscosity between fluid particles: the harmonic mean instead (sps_pair_mean)
+    logical :: nu_t_harmonic = .false.
     !> the modified SPS: kernel average of the strain rate of the previous evaluation (sph_turbulence)
     logical :: strain_average = .false.
     !> particle shifting sums (sph_shifting), on the first evaluation of a step

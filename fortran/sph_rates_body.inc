@@ -31,7 +31,7 @@ integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
 real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
 real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(wp) :: r2, r, q, w, f, kq_t, kq_t3
-real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, sgn(ndim), sc
+real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, sgn(ndim), sc
 ! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
 real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim)
 logical :: seam_i, keep
@@ -87,7 +87,8 @@ do_shift = prm%shift%active
 !$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
 !$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
-!$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, inv_r2eta, seam_i)
+!$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, &
+!$omp           seam_i)
 do i = 1, n
   seam_i = grid_near_seam(g, pos(:, i))
   drho_i = 0.0_wp
@@ -193,8 +194,15 @@ do i = 1, n
           ! term (which acts on v_ij itself, so it also damps row-by-row slip that the gradient
           ! cannot see) and the SPS stress is isotropic, tau = t I, a pressure-like term:
           ! + sum_j m_j (t_i/rho_i^2 + t_j/rho_j^2) grad W (sph_turbulence)
-          lam = 2.0_wp * (prm%nu0 + prm%nu_t_weight * (nu_t(i) + n_nu_t(k))) * inv_rho_bar * sum(dr * gradw) &
-                * inv_r2eta
+          if (prm%nu_t_harmonic) then
+            ! harmonic mean between fluid particles (a jump of nu_t across the kernel passes the
+            ! flux of the smaller side, as in a series of resistances); nu_t,i / 2 with a wall
+            nu_pair = n_fluid(k) * (2.0_wp * nu_t(i) * n_nu_t(k) / max(nu_t(i) + n_nu_t(k), tiny(1.0_wp))) &
+                      + (1.0_wp - n_fluid(k)) * 0.5_wp * (nu_t(i) + n_nu_t(k))
+          else
+            nu_pair = prm%nu_t_weight * (nu_t(i) + n_nu_t(k))
+          end if
+          lam = 2.0_wp * (prm%nu0 + nu_pair) * inv_rho_bar * sum(dr * gradw) * inv_r2eta
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * (coef - (tau_i(1) + n_tau(k)))) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do

@@ -350,3 +350,41 @@ def test_free_slip_side_walls_exert_no_viscous_shear_on_a_plug_flow(side_walls):
 def sr_generate(cfg):
     from sphysics_rough.model.geometry import generate
     return generate(cfg)
+
+
+def _pair_mean_acceleration(mean, dim, band):
+    """x-acceleration of the interior fluid under u = 10 z^2 with the eddy-viscosity form, the
+    mixing length 0.01 m inside ``band`` (z range) and the Smagorinsky length outside it."""
+    cfg = shear_case(dim, "sps_modified", sps_form="eddy_viscosity", sps_pair_mean=mean)
+    cfg.core.update({"sps_canopy_length": 0.01, "sps_canopy_z": list(band), "sps_blend": 0.0})
+    sim = sr.Simulation(cfg)
+    fluid = sim.view("kind") == 0
+    z = sim.view("pos")[-1]
+    sim.view("vel")[0, fluid] = 10.0 * z[fluid] ** 2
+    for _ in range(3):
+        sim.evaluate_rates()
+    fluid = sim.view("kind") == 0
+    z = sim.view("pos")[-1]
+    interior = fluid & (z > 3 * cfg.h) & (z < cfg.geometry.fill_depth - 3 * cfg.h)
+    return sim.view("acc")[0, interior], sim.view("nu_t")[interior], z[interior], cfg.h
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_harmonic_pair_mean_of_the_eddy_viscosity(dim):
+    # where nu_t = l^2 |S| varies smoothly (l constant, |S| = 20 z) the two pair means give the
+    # same acceleration to third order (the pairs above and below cancel the difference)
+    acc_a, nu_a, z, h = _pair_mean_acceleration("arithmetic", dim, (0.0, 1.0))
+    acc_h, nu_h, _, _ = _pair_mean_acceleration("harmonic", dim, (0.0, 1.0))
+    assert np.allclose(nu_h, nu_a, rtol=1e-12)                 # the same eddy viscosity per particle
+    assert np.allclose(nu_a, 0.01**2 * 20.0 * z, rtol=0.05)      # nu_t = l^2 |du/dz|
+    assert np.allclose(acc_h, acc_a, rtol=1e-2)
+    # a jump of nu_t (by (0.01 / C_s dx)^2 ~ 280) at z = 0.05: the arithmetic mean passes half the
+    # large side's viscosity to the particles below the jump, the harmonic one about twice the
+    # small side's, so they are hardly accelerated through it
+    acc_a, nu_a, z, h = _pair_mean_acceleration("arithmetic", dim, (0.05, 1.0))
+    acc_h, _, _, _ = _pair_mean_acceleration("harmonic", dim, (0.05, 1.0))
+    below = (z < 0.05) & (z > 0.05 - h)
+    far_below = z < 0.05 - 2.5 * h
+    assert below.any() and far_below.any()
+    assert np.all(acc_a[below] > 5 * np.abs(acc_h[below]))
+    assert np.allclose(acc_h[far_below], acc_a[far_below], rtol=1e-9)   # beyond the jump's reach

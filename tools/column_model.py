@@ -121,28 +121,91 @@ def measures(cfg, prof: pd.DataFrame) -> dict:
             "umax_y_rel": float(prof.y[prof.u.idxmax()] / depth)}
 
 
+def _parse(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        key, _, value = item.partition("=")
+        try:
+            out[key] = float(value)
+        except ValueError:
+            out[key] = value
+    return out
+
+
+def figure(case: str, base: dict, key: str, values: list[float], runs: list[str], path: str) -> None:
+    """The closure's profiles over a sweep of one parameter (lines), with SPH runs' time-averaged
+    profiles (RUN:T_FROM:T_TO, dots) and the rough log law of Table 3.1."""
+    from pathlib import Path
+
+    from sphysics_rough.instruments import uniform_flow
+    from sphysics_rough.instruments.plotting import save_figure, subplots
+    from sphysics_rough.model.config import CaseConfig
+    fig, (a1, a2) = subplots(1, 2, figsize=(11, 4.6))
+    cfg = None
+    for v in values:
+        cfg = load_case(case, overrides={**base, key: v})
+        prof = solve(cfg)
+        m = measures(cfg, prof)
+        label = f"{key.split('.')[-1]} = {v:g}: U {m['U_error']:+.1%}, ks {m['ks_fit_mm']:.0f} mm"
+        for ax in (a1, a2):
+            ax.plot(prof.u, 1000 * prof.y, lw=1.2, label=label)
+    for spec in runs:
+        run, t0, t1 = spec.split(":")
+        rcfg = CaseConfig.from_toml(Path(run) / "case.toml", resolved=True)
+        rp = uniform_flow.mean_velocity_profile(Path(run), rcfg, t_from=float(t0), t_to=float(t1))
+        lab = (f"SPH f {rcfg.physics.sps_blend:g}, C_D {rcfg.bed.drag_cd:g} ({t0}-{t1} s)")
+        for ax in (a1, a2):
+            ax.plot(rp.u, 1000 * rp.y, "o", ms=3.5, label=lab)
+    fl = cfg.flow
+    y = np.linspace(fl.measured_ks / 30.0, cfg.geometry.fill_depth, 200)   # u >= 0
+    for ax in (a1, a2):
+        ax.plot(reference.rough_log_law(y, fl.measured_u_star, fl.measured_ks), 1000 * y, "k--", lw=1,
+                label=f"rough log law, u* {fl.measured_u_star:g} m/s, ks {1000 * fl.measured_ks:g} mm")
+        ax.axhline(0.0, color="0.5", lw=0.6)
+        ax.axhline(1000 * (cfg.crest - cfg.datum), color="0.5", lw=0.6, ls=":")
+        ax.set_xlabel("u [m/s]")
+        ax.grid(alpha=0.3)
+    a1.set_ylabel("height above the datum [mm] (dotted: the crest)")
+    a1.set_ylim(-1000 * cfg.datum, 1000 * cfg.geometry.fill_depth)
+    a2.set_ylim(-20, 30)
+    a2.set_xlim(0, 0.45)
+    a2.set_title("near the bed and in the canopy", fontsize=9)
+    a1.legend(fontsize=6.5, loc="upper left")
+    fixed = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}" for k, v in base.items())
+    fig.suptitle(f"{case}: the closure as a 1D column (lines) {('with ' + fixed) if fixed else ''}", fontsize=10)
+    fig.tight_layout()
+    save_figure(fig, path)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE", help="case parameters, as for the case command")
     ap.add_argument("--profile", help="write the profile to this CSV")
+    ap.add_argument("--sweep", metavar="KEY=V1,V2,...", help="one line per value of this parameter")
+    ap.add_argument("--figure", help="with --sweep: the profiles' figure (PNG and PDF)")
+    ap.add_argument("--runs", nargs="*", default=[], metavar="RUN:T_FROM:T_TO",
+                    help="with --figure: SPH runs' mean profiles over a window, for comparison")
     args = ap.parse_args(argv)
-    overrides = {}
-    for item in args.set:
-        key, _, value = item.partition("=")
-        try:
-            overrides[key] = float(value)
-        except ValueError:
-            overrides[key] = value
-    cfg = load_case(args.case, overrides=overrides)
-    prof = solve(cfg)
-    m = measures(cfg, prof)
-    print(" ".join(args.set) or "(case defaults)")
-    print(f"  U {m['U']:.4f} m/s ({m['U_error']:+.1%}), fit u* {m['u_star_fit']:.4f} m/s, ks {m['ks_fit_mm']:.1f} mm, "
-          f"RMSE {m['rmse_rel']:.1%} (0.1-0.9 h: {m['rmse_core_rel']:.1%}), u(datum) {m['u_datum']:.3f}, "
-          f"canopy {m['u_canopy']:.3f}, u_max at {m['umax_y_rel']:.2f} h")
-    if args.profile:
-        prof.to_csv(args.profile, index=False)
+    base = _parse(args.set)
+    sweeps = [{}]
+    key, values = None, []
+    if args.sweep:
+        key, _, vals = args.sweep.partition("=")
+        values = [float(v) for v in vals.split(",")]
+        sweeps = [{key: v} for v in values]
+    for extra in sweeps:
+        cfg = load_case(args.case, overrides={**base, **extra})
+        prof = solve(cfg)
+        m = measures(cfg, prof)
+        print(" ".join(args.set + [f"{k}={v:g}" for k, v in extra.items()]) or "(case defaults)")
+        print(f"  U {m['U']:.4f} m/s ({m['U_error']:+.1%}), fit u* {m['u_star_fit']:.4f} m/s, ks {m['ks_fit_mm']:.1f} mm, "
+              f"RMSE {m['rmse_rel']:.1%} (0.1-0.9 h: {m['rmse_core_rel']:.1%}), u(datum) {m['u_datum']:.3f}, "
+              f"canopy {m['u_canopy']:.3f}, u_max at {m['umax_y_rel']:.2f} h")
+        if args.profile and not args.sweep:
+            prof.to_csv(args.profile, index=False)
+    if args.figure and key:
+        figure(args.case, base, key, values, args.runs, args.figure)
     return 0
 
 
