@@ -76,17 +76,24 @@ def shear_case(dim, viscosity, **physics):
         "time": {"dt": 1e-7, "end_time": 1e-6, "output_every": 1e-6}})
 
 
-@pytest.mark.parametrize("dim", [2, 3])
-@pytest.mark.parametrize("viscosity", ["sps", "sps_modified"])
-def test_sps_eddy_viscosity_for_imposed_linear_shear(dim, viscosity):
-    cfg = shear_case(dim, viscosity)
+def _imposed_linear_shear(cfg, gamma):
+    """The simulation after one step from u = gamma (z - depth / 2); positions z and the interior
+    fluid (3 h from the walls)."""
     sim = sr.Simulation(cfg)
-    gamma, depth = 2.0, cfg.geometry.fill_depth
+    depth = cfg.geometry.fill_depth
     fluid = sim.view("kind") == 0
     sim.view("vel")[0, fluid] = gamma * (sim.view("pos")[-1, fluid] - 0.5 * depth)
     sim.run(until=2e-7, output_every=2e-7, progress=False)
     z = sim.view("pos")[-1]
-    interior = fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    return sim, z, fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("viscosity", ["sps", "sps_modified"])
+def test_sps_eddy_viscosity_for_imposed_linear_shear(dim, viscosity):
+    cfg = shear_case(dim, viscosity)
+    gamma, depth = 2.0, cfg.geometry.fill_depth
+    sim, z, interior = _imposed_linear_shear(cfg, gamma)
     grad = sim.view("vel_grad")[:, interior]           # d u_a / d x_b, a fastest
     dudz = grad[dim * (dim - 1)]                       # a = x, b = vertical
     assert np.allclose(dudz, gamma, rtol=0.03)          # the SPH gradient of a linear field
@@ -285,13 +292,8 @@ def test_roughness_layer_mixing_length_floors_the_nezu_rodi_length_in_its_band(d
     cfg = shear_case(dim, "sps_modified")
     l_c, band = 0.011, (0.02, 0.06)
     cfg.core.update({"sps_canopy_length": l_c, "sps_canopy_z": list(band)})
-    sim = sr.Simulation(cfg)
     gamma, depth = 2.0, cfg.geometry.fill_depth
-    fluid = sim.view("kind") == 0
-    sim.view("vel")[0, fluid] = gamma * (sim.view("pos")[-1, fluid] - 0.5 * depth)
-    sim.run(until=2e-7, output_every=2e-7, progress=False)
-    z = sim.view("pos")[-1]
-    interior = fluid & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    sim, z, interior = _imposed_linear_shear(cfg, gamma)
     xi = z[interior] / depth
     lm = depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
     inside = (z[interior] >= band[0]) & (z[interior] <= band[1])
