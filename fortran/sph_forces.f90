@@ -19,12 +19,14 @@ module sph_forces
   ! kgc_det and kgc_solve are public because the generated pair loops (a submodule) call them:
   ! gfortran drops private procedures that the module itself does not call
   public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of, pair_lanes
-  public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy
+  public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy, pair_sps_eddy_harmonic
 
   !> The pair terms of the momentum equation, an axis of the specialisations
   !> (fortran/specialisations.toml): artificial viscosity, laminar viscosity, laminar + SPS stress,
   !> laminar + SPS in eddy-viscosity form (eddy viscosity in the pair term, isotropic stress).
-  integer, parameter :: pair_artificial = 1, pair_laminar = 2, pair_sps_stress = 3, pair_sps_eddy = 4
+  ! pair_sps_eddy_harmonic: the eddy-viscosity form with the harmonic pair mean of nu_t (sps_pair_mean)
+  integer, parameter :: pair_artificial = 1, pair_laminar = 2, pair_sps_stress = 3, pair_sps_eddy = 4, &
+                        pair_sps_eddy_harmonic = 5
   !> partial sums per quantity in the pair loops (sph_rates_body.inc: the lanes are independent, so
   !> they vectorise, and the order is fixed in the source, whatever the vector width)
   integer, parameter :: pair_lanes = 4
@@ -45,8 +47,6 @@ module sph_forces
     !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
     !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
     real(wp) :: nu_t_weight = 0.0_wp
-    !> the pair's eddy viscosity between fluid particles: the harmonic mean instead (sps_pair_mean)
-    logical :: nu_t_harmonic = .false.
     !> the modified SPS: kernel average of the strain rate of the previous evaluation (sph_turbulence)
     logical :: strain_average = .false.
     !> particle shifting sums (sph_shifting), on the first evaluation of a step
@@ -68,9 +68,11 @@ module sph_forces
 contains
 
   !> The pair terms of viscosity option `visc` (sph_options) with SPS form `sps_form`
-  !> (0: stress, 1: eddy viscosity).
-  pure integer function pair_kind_of(visc, sps_form) result(kind)
+  !> (0: stress, 1: eddy viscosity) and, in the eddy-viscosity form, the pair mean of nu_t
+  !> (`harmonic`: the harmonic instead of the arithmetic one).
+  pure integer function pair_kind_of(visc, sps_form, harmonic) result(kind)
     integer, intent(in) :: visc, sps_form
+    logical, intent(in) :: harmonic
     select case (visc)
     case (visc_artificial)
       kind = pair_artificial
@@ -78,6 +80,7 @@ contains
       kind = pair_laminar
     case default
       kind = merge(pair_sps_eddy, pair_sps_stress, sps_form == 1)
+      if (kind == pair_sps_eddy .and. harmonic) kind = pair_sps_eddy_harmonic
     end select
   end function pair_kind_of
 

@@ -147,7 +147,7 @@ do i = 1, n
         n_vol(k) = pf(2 * ndim + pf_vol, j)
         n_fluid(k) = pf(2 * ndim + pf_fluid, j)
         if (pair_kind == pair_artificial) n_sound(k) = pf(2 * ndim + pf_sound, j)
-        if (pair_kind == pair_sps_eddy) then
+        if (pair_kind >= pair_sps_eddy) then
           n_nu_t(k) = pf(2 * ndim + pf_nu_t, j)
           n_tau(k) = pf(2 * ndim + pf_tau, j)
         end if
@@ -189,12 +189,12 @@ do i = 1, n
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * coef) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
-        case (pair_sps_eddy)
+        case (pair_sps_eddy, pair_sps_eddy_harmonic)
           ! laminar + SPS in eddy-viscosity form: the eddy viscosity joins nu0 in the Lo & Shao pair
           ! term (which acts on v_ij itself, so it also damps row-by-row slip that the gradient
           ! cannot see) and the SPS stress is isotropic, tau = t I, a pressure-like term:
           ! + sum_j m_j (t_i/rho_i^2 + t_j/rho_j^2) grad W (sph_turbulence)
-          if (prm%nu_t_harmonic) then
+          if (pair_kind == pair_sps_eddy_harmonic) then
             ! harmonic mean between fluid particles (a jump of nu_t across the kernel passes the
             ! flux of the smaller side, as in a series of resistances); nu_t,i / 2 with a wall
             nu_pair = n_fluid(k) * (2.0_wp * nu_t(i) * n_nu_t(k) / max(nu_t(i) + n_nu_t(k), tiny(1.0_wp))) &

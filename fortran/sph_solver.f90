@@ -133,9 +133,8 @@ contains
       s%pair%nu0 = opt%nu0
       s%pair%delta = opt%density_diffusion
       s%pair%pressure_form = opt%pressure_gradient
-      s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form)
+      s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form, opt%sps_pair_mean == sps_pair_mean_harmonic)
       if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
-      s%pair%nu_t_harmonic = s%pair%nu_t_weight > 0.0_wp .and. opt%sps_pair_mean == sps_pair_mean_harmonic
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
       call wrap_domain(s)
