@@ -40,7 +40,18 @@ def test_registry_metrics_of_an_exact_log_law_profile_are_zero(tmp_path):
     from sphysics_rough.instruments import metrics
     m = metrics.compute_metrics(metrics.RunContext(cfg, tmp_path, sim.diagnostics(), average_from=0.0))
     assert m["profile_rmse"] < 1e-12                        # the start is the reference law
+    assert m["profile_rmse_core_rel"] < 1e-12
     assert m["bulk_u_error"] == pytest.approx(m["bulk_u"] / cfg.flow.measured_u - 1.0)
+    # a change below 0.1 h counts in the whole-depth RMSE only, one above it in both
+    for band, in_core in (((0.0, 0.1), False), ((0.4, 0.6), True)):
+        state = sim.state()
+        y = state["pos"][:, -1] - cfg.datum
+        lo, hi = (b * cfg.geometry.fill_depth for b in band)
+        state["vel"][(state["kind"] == 0) & (y > lo) & (y < hi), 0] += 0.1
+        io.write_snapshot(tmp_path / "snapshots" / "snap_00000000.h5", state, time=0.0, step=0)
+        m = metrics.compute_metrics(metrics.RunContext(cfg, tmp_path, sim.diagnostics(), average_from=0.0))
+        assert m["profile_rmse"] > 0.01
+        assert (m["profile_rmse_core_rel"] > 0.01) == in_core
 
 
 def test_tiny_study_end_to_end(tmp_path):
