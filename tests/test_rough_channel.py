@@ -390,3 +390,21 @@ def test_harmonic_pair_mean_of_the_eddy_viscosity(dim):
     assert below.any() and far_below.any()
     assert np.all(acc_a[below] > 5 * np.abs(acc_h[below]))
     assert np.allclose(acc_h[far_below], acc_a[far_below], rtol=1e-9)   # beyond the jump's reach
+
+
+def test_smooth_wall_friction_law_of_the_3d_presets():
+    # C = 2 (u_tau / u)^2 with u / u_tau = ln(y u_tau / nu) / kappa + 5 (the smooth-wall log law)
+    from sphysics_rough.model.cases import load_case
+    c = roughness.smooth_wall_drag_coefficient(0.43, 0.005)
+    u_tau = 0.43 * math.sqrt(c / 2)
+    assert 0.43 / u_tau == pytest.approx(math.log(0.005 * u_tau / 1e-6) / 0.41 + 5.0, rel=1e-10)
+    assert 0.006 < c < 0.008                                      # glass at 0.4 m/s, 5 mm out
+    assert roughness.smooth_wall_drag_coefficient(0.2, 0.005) > c  # slower flow, larger C_f
+    with pytest.raises(ValueError, match="speed"):
+        roughness.smooth_wall_drag_coefficient(0.0, 0.005)
+    for n in (2, 8):
+        cfg = load_case(f"condition{n}", dim=3)
+        assert cfg.bed.side_walls == "free_slip"
+        assert cfg.bed.wall_drag_cd == pytest.approx(
+            roughness.smooth_wall_drag_coefficient(cfg.flow.measured_u, 0.5 * cfg.geometry.dx), rel=2e-3)
+        assert load_case(f"condition{n}").bed.side_walls == "no_slip"  # 2D has no side walls

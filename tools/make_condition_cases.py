@@ -41,7 +41,7 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "python"))
-from sphysics_rough.model.roughness import datum_z  # noqa: E402
+from sphysics_rough.model.roughness import datum_z, smooth_wall_drag_coefficient  # noqa: E402
 
 LENGTH, SPHERE_D, HALF_WIDTH_3D = 0.4, 0.025, 0.2295
 WAVE_X = [0.05 + d for d in (0.0, 0.010, 0.025, 0.045, 0.070, 0.100, 0.135, 0.175)]
@@ -122,6 +122,10 @@ time = {{ end_time = 30.0 }}
 dim = 3
 geometry = {{ dx = 0.01, symmetry_y = true }}
 physics = {{ gravity = [0.0, 0.0, -9.81] }}
+# smooth glass side walls: free slip for the viscous terms, the wall stress from the smooth-wall
+# log law at the first row (5 mm, at U): at dx 10 mm a no-slip ghost wall acts as a rough one
+# (condition 8, 10-20 s: U -15 % with it, -4.5 % with this; docs/three-d.md)
+bed = {{ side_walls = "free_slip", wall_drag_cd = {wall_cd:.3g} }}
 time = {{ end_time = 10.0 }}
 probes = {{ velocity = {vel3d}, wave = {wave3d} }}
 
@@ -187,6 +191,7 @@ def main(check: bool = False) -> int:
                                s=float(r["bed_slope"]), u=u, ustar=float(r["shear_velocity_m_s"]),
                                ks=float(r["hydraulic_roughness_ks_mm"]) / 1000.0,
                                q=float(r["flow_rate_m3_s"]), c0=14.0 * u, note=note,
+                               wall_cd=smooth_wall_drag_coefficient(u, 0.005),
                                **probe_fields(c, float(r["depth_mm"]) / 1000.0))
         path = REPO / "cases" / f"condition{c}.toml"
         if check:

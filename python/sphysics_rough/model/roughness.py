@@ -46,6 +46,22 @@ def datum_z(diameter: float, layers: int = 2, datum_below_crest: float = 0.25) -
     return crest_z(diameter, layers) - datum_below_crest * diameter
 
 
+def smooth_wall_drag_coefficient(speed: float, distance: float, nu: float = 1.0e-6, kappa: float = 0.41,
+                                 b: float = 5.0) -> float:
+    """C = 2 C_f of the side-wall friction law tau_w = 0.5 rho C u^2 for a hydraulically smooth
+    wall: u_tau from the smooth-wall log law u / u_tau = ln(distance u_tau / nu) / kappa + b at the
+    first particle row (``distance`` from the wall, velocity ``speed``), C_f = (u_tau / u)^2."""
+    if not (speed > 0 and distance > 0 and nu > 0):
+        raise ValueError(f"smooth_wall_drag_coefficient: speed, distance and nu must be > 0, got {speed}, {distance}, {nu}")
+    u_tau = 0.05 * speed
+    for _ in range(100):        # fixed point on u_tau = u / (ln(y u_tau / nu) / kappa + b): contracts fast
+        new = speed / (math.log(distance * u_tau / nu) / kappa + b)
+        if abs(new - u_tau) < 1e-14 * speed:
+            break
+        u_tau = new
+    return 2.0 * (u_tau / speed) ** 2
+
+
 def spheres_per_area(diameter: float) -> float:
     """Spheres per unit bed area in one hexagonal layer."""
     return 2.0 / (SQRT3 * diameter**2)
