@@ -76,6 +76,12 @@ def shear_case(dim, viscosity, **physics):
         "time": {"dt": 1e-7, "end_time": 1e-6, "output_every": 1e-6}})
 
 
+def _nezu_rodi(y, depth):
+    """The Nezu-Rodi mixing length (kappa 0.41, wake 0.2), written out here as the tests' oracle."""
+    xi = y / depth
+    return depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
+
+
 def _imposed_linear_shear(cfg, gamma):
     """The simulation after one step from u = gamma (z - depth / 2); positions z and the interior
     fluid (3 h from the walls)."""
@@ -104,8 +110,7 @@ def test_sps_eddy_viscosity_for_imposed_linear_shear(dim, viscosity):
     if viscosity == "sps":
         length = np.full_like(s_mag, l_smag)
     else:
-        xi = z[interior] / depth
-        lm = depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
+        lm = _nezu_rodi(z[interior], depth)
         assert np.all(lm > l_smag)                      # the mixing length dominates here
         length = lm
     assert np.allclose(sim.view("nu_t")[interior], length**2 * s_mag, rtol=1e-12)
@@ -294,8 +299,7 @@ def test_roughness_layer_mixing_length_floors_the_nezu_rodi_length_in_its_band(d
     cfg.core.update({"sps_canopy_length": l_c, "sps_canopy_z": list(band)})
     gamma, depth = 2.0, cfg.geometry.fill_depth
     sim, z, interior = _imposed_linear_shear(cfg, gamma)
-    xi = z[interior] / depth
-    lm = depth * 0.41 * xi * np.sqrt(1 - xi) / (1 + math.pi * 0.2 * xi * np.sin(math.pi * xi))
+    lm = _nezu_rodi(z[interior], depth)
     inside = (z[interior] >= band[0]) & (z[interior] <= band[1])
     length = np.where(inside, np.maximum(lm, l_c), lm)
     assert np.any(inside & (lm < l_c)) and np.any(inside & (lm > l_c))   # both branches are seen

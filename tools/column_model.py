@@ -28,7 +28,8 @@ from scipy.linalg import solve_banded
 
 from sphysics_rough.instruments import analysis, reference
 from sphysics_rough.model.cases import load_case
-from sphysics_rough.model.core_schema import KAPPA
+from sphysics_rough.cli import parse_overrides
+from sphysics_rough.model.core_schema import canopy_mixing
 from sphysics_rough.model.roughness import frontal_area_per_fluid_volume
 
 GRAVITY = 9.81
@@ -37,16 +38,12 @@ GRAVITY = 9.81
 def mixing_length(cfg, z: np.ndarray) -> np.ndarray:
     """l(z) of the modified SPS for case cfg (2D: no side walls)."""
     ph = cfg.physics
-    depth = cfg.geometry.fill_depth
-    xi = (z - cfg.datum) / depth
-    inside = (xi > 0) & (xi < 1)
-    xc = np.clip(xi, 0.0, 1.0)
-    lm = np.where(inside, depth * KAPPA * xc * np.sqrt(1 - xc) / (1 + math.pi * ph.sps_wake * xc * np.sin(math.pi * xc)),
-                  0.0)
-    lm = ph.sps_blend * lm
-    if ph.sps_canopy > 0 and cfg.crest > cfg.datum:
-        band = (z >= cfg.crest - ph.sps_canopy_depth * cfg.bed.sphere_diameter) & (z <= cfg.crest)
-        lm = np.where(band, np.maximum(lm, ph.sps_canopy * KAPPA * (cfg.crest - cfg.datum)), lm)
+    # zero below the datum and above the surface (the clip puts xi at 0 or 1 there)
+    lm = ph.sps_blend * reference.mixing_length_nezu_rodi(z - cfg.datum, cfg.geometry.fill_depth, ph.sps_wake)
+    canopy = canopy_mixing(cfg)
+    if canopy is not None:
+        l_c, z_lo, z_hi = canopy
+        lm = np.where((z >= z_lo) & (z <= z_hi), np.maximum(lm, l_c), lm)
     return np.maximum(lm, ph.sps_cs * cfg.geometry.dx)
 
 
@@ -121,17 +118,6 @@ def measures(cfg, prof: pd.DataFrame) -> dict:
             "umax_y_rel": float(prof.y[prof.u.idxmax()] / depth)}
 
 
-def _parse(items: list[str]) -> dict:
-    out = {}
-    for item in items:
-        key, _, value = item.partition("=")
-        try:
-            out[key] = float(value)
-        except ValueError:
-            out[key] = value
-    return out
-
-
 def figure(case: str, base: dict, key: str, values: list[float], runs: list[str], path: str) -> None:
     """The closure's profiles over a sweep of one parameter (lines), with SPH runs' time-averaged
     profiles (RUN:T_FROM:T_TO, dots) and the rough log law of Table 3.1."""
@@ -187,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", nargs="*", default=[], metavar="RUN:T_FROM:T_TO",
                     help="with --figure: SPH runs' mean profiles over a window, for comparison")
     args = ap.parse_args(argv)
-    base = _parse(args.set)
+    base = parse_overrides(args.set)
     sweeps = [{}]
     key, values = None, []
     if args.sweep:

@@ -170,25 +170,39 @@ def _plain(values) -> list:
     return [v.item() if hasattr(v, "item") else v for v in values]
 
 
-def _side_walls(cfg) -> bool:
-    g = cfg.geometry
-    return (cfg.dim == 3 and cfg.physics.sps_side_walls and g.type in ("periodic_channel", "rough_channel")
-            and not g.periodic_y)
-
-
 def _channel_3d(cfg) -> bool:
     """A 3D channel with side walls (not periodic across)."""
     g = cfg.geometry
     return cfg.dim == 3 and g.type in ("periodic_channel", "rough_channel") and not g.periodic_y
 
 
+def _side_walls(cfg) -> bool:
+    return _channel_3d(cfg) and cfg.physics.sps_side_walls
+
+
+def _side_wall_faces(cfg) -> list[float]:
+    """y of a 3D channel's side-wall faces; a symmetry plane is no wall (1e300)."""
+    return [0.0, 1e300 if cfg.geometry.symmetry_y else cfg.geometry.width]
+
+
+def _free_slip_walls(cfg) -> bool:
+    return _channel_3d(cfg) and cfg.bed.side_walls == "free_slip"
+
+
 def _bed_drag(cfg) -> bool:
     return cfg.geometry.type == "rough_channel" and cfg.bed.type in ("drag", "spheres+drag") and cfg.bed.drag_cd > 0
 
 
-def _canopy_mixing(cfg) -> bool:
-    return (cfg.physics.viscosity == "sps_modified" and cfg.physics.sps_canopy > 0
-            and cfg.geometry.type == "rough_channel" and cfg.crest > cfg.datum)
+def canopy_mixing(cfg) -> tuple[float, float, float] | None:
+    """The roughness layer's mixing length of case ``cfg`` (Nikora et al. 2004): (l_c, z_lo, z_hi),
+    l_c = physics.sps_canopy kappa (z_crest - z_datum) from sps_canopy_depth diameters below the
+    crest up to the crest; None where the case has none."""
+    ph = cfg.physics
+    if not (ph.viscosity == "sps_modified" and ph.sps_canopy > 0 and cfg.geometry.type == "rough_channel"
+            and cfg.crest > cfg.datum):
+        return None
+    return (ph.sps_canopy * KAPPA * (cfg.crest - cfg.datum),
+            cfg.crest - ph.sps_canopy_depth * cfg.bed.sphere_diameter, cfg.crest)
 
 
 def _wall_drag(cfg) -> bool:
@@ -206,17 +220,11 @@ DERIVED: dict[str, Callable[[Any, Any], Any]] = {
     # the modified SPS's mixing length is limited by the side walls' faces at y = 0 and y = width;
     # a symmetry plane is no wall
     "sps_wall_y_lo": lambda cfg, ps: 0.0 if _side_walls(cfg) else -_HUGE,
-    "sps_wall_y_hi": lambda cfg, ps: ((1e300 if cfg.geometry.symmetry_y else cfg.geometry.width)
-                                      if _side_walls(cfg) else _HUGE),
-    # the roughness layer's mixing length (Nikora et al. 2004): constant kappa (z_crest - z_datum)
-    # times physics.sps_canopy, from sps_canopy_depth diameters below the crest up to the crest
-    "sps_canopy_length": lambda cfg, ps: (cfg.physics.sps_canopy * KAPPA * (cfg.crest - cfg.datum)
-                                          if _canopy_mixing(cfg) else 0.0),
-    "sps_canopy_z": lambda cfg, ps: ([cfg.crest - cfg.physics.sps_canopy_depth * cfg.bed.sphere_diameter, cfg.crest]
-                                     if _canopy_mixing(cfg) else [0.0, 0.0]),
-    "side_wall_slip": lambda cfg, ps: int(_channel_3d(cfg) and cfg.bed.side_walls == "free_slip"),
-    "side_wall_y": lambda cfg, ps: ([0.0, 1e300 if cfg.geometry.symmetry_y else cfg.geometry.width]
-                                    if _channel_3d(cfg) and cfg.bed.side_walls == "free_slip" else [0.0, 0.0]),
+    "sps_wall_y_hi": lambda cfg, ps: _side_wall_faces(cfg)[1] if _side_walls(cfg) else _HUGE,
+    "sps_canopy_length": lambda cfg, ps: canopy_mixing(cfg)[0] if canopy_mixing(cfg) else 0.0,
+    "sps_canopy_z": lambda cfg, ps: list(canopy_mixing(cfg)[1:]) if canopy_mixing(cfg) else [0.0, 0.0],
+    "side_wall_slip": lambda cfg, ps: int(_free_slip_walls(cfg)),
+    "side_wall_y": lambda cfg, ps: _side_wall_faces(cfg) if _free_slip_walls(cfg) else [0.0, 0.0],
     "drag_cd": lambda cfg, ps: cfg.bed.drag_cd if _bed_drag(cfg) else 0.0,
     "wall_drag_cd": lambda cfg, ps: cfg.bed.wall_drag_cd if _wall_drag(cfg) else 0.0,
     # 0: one particle spacing
