@@ -2,6 +2,7 @@
 ! tools/gen_specialisations.py, which declares ndim and kernel_kind). Fluid particle i with a full
 ! kernel support gets out_i = rho_i + w_i rate (sum_j m_j W_ij / s0 - rho_i), self and walls
 ! included; every other particle keeps its density. Gather form: i writes only out(i).
+integer, parameter :: kk = wp   ! the real kind of the inlined kernel (sph_kernel_eval.inc)
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n), rho(n), mass(n), rate, s0
 integer, intent(in) :: kind(n)

@@ -8,7 +8,7 @@
 !> body sph_rates_body.inc and the axes in fortran/specialisations.toml): the body sees ndim,
 !> kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
 module sph_forces
-  use sph_kinds, only: wp, max_dim
+  use sph_kinds, only: wp, sp, max_dim
   use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau
   use sph_kernels, only: kernel_t
@@ -34,6 +34,7 @@ module sph_forces
   !> Scalars of the pair terms.
   type pair_params_t
     integer :: pair_kind = pair_artificial  !< which pair terms (pair_kind_of)
+    integer :: pair_real = wp    !< the real kind of the pair arithmetic (wp or sp: physics.pair_precision)
     real(wp) :: eta2 = 0.0_wp    !< (0.1 h)^2, keeps 1/(r^2 + eta^2) finite
     real(wp) :: alpha = 0.0_wp   !< artificial viscosity coefficient
     real(wp) :: nu0 = 0.0_wp     !< laminar kinematic viscosity

@@ -2,6 +2,7 @@
 ! tools/gen_specialisations.py, which declares ndim and kernel_kind). Shepard (kernel-weighted)
 ! average of a fluid scalar field over the fluid neighbours, self included:
 ! out_i = sum_j V_j W_ij f_j / sum_j V_j W_ij, V = m / rho.
+integer, parameter :: kk = wp   ! the real kind of the inlined kernel (sph_kernel_eval.inc)
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n), rho(n), mass(n), field(n)
 integer, intent(in) :: kind(n)

@@ -1,13 +1,15 @@
 !> Working precision and shared constants of the sphysics_rough core.
 module sph_kinds
-  use, intrinsic :: iso_fortran_env, only: real64, int64
+  use, intrinsic :: iso_fortran_env, only: real32, real64, int64
   implicit none
   private
-  public :: wp, i8, pi, errmsg_len, max_dim
+  public :: wp, sp, i8, pi, errmsg_len, max_dim
   public :: err_input, err_nonfinite, err_density, err_domain, err_dt_collapse
 
   !> One working precision for every real in the core (mirrored in fortran/kind_map).
   integer, parameter :: wp = real64
+  !> The pair loops' optional single precision (physics.pair_precision = "single": sph_rates_body.inc).
+  integer, parameter :: sp = real32
   !> Integer kind for step counters.
   integer, parameter :: i8 = int64
   !> Length of error messages returned to Python.

@@ -26,34 +26,39 @@ real(wp), intent(inout) :: shift_out(2 * ndim + 1, n)
 
 ! 4 lanes in 3D (about a hundred pairs per particle); in 2D (about twenty) the padding and the lane
 ! totals cost more than the vector sums save: one lane, the plain sums in list order
+! the real kind of the pair arithmetic: wp, or sp with physics.pair_precision = "single"
+! (the generated routine's pair_real); the walk, the per-particle results and the corrected
+! difference's solve stay in wp
+integer, parameter :: rk = pair_real, kk = rk
 integer, parameter :: lanes = 1 + (pair_lanes - 1) * (ndim - 2)      ! pair_lanes in 3D, 1 in 2D
 integer :: i, j, k, m, image, k_lo, k_hi, sa, a, b
-real(wp) :: xi(ndim), vi(ndim), dr(ndim), dv(ndim), dvv(ndim), gradw(ndim), period(ndim), inv_period(ndim)
-real(wp) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
-real(wp) :: r2, r, q, w, f, kq_t, kq_t3
-real(wp) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, sgn(ndim), sc
+real(rk) :: vi(ndim), drp(ndim), dv(ndim), dvv(ndim), gradw(ndim)
+! the pair walk's separations are taken in double precision (sph_pair_walk.inc), then stored in kind rk
+real(wp) :: xi(ndim), dr(ndim), r2, period(ndim), inv_period(ndim), img(ndim), sc
+real(rk) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
+real(rk) :: r2p, r, q, w, f, kq_t, kq_t3, nu_t_i
+real(rk) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, sgn(ndim)
 ! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
-real(wp) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim)
+real(rk) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim)
 logical :: seam_i, keep
-real(wp) :: img(ndim)
 ! pressure_form = 1 only: sum_j V_j (P_j - P_i) grad W and the correction matrix (per image, then total)
-real(wp) :: pg_i(ndim), kgc_i(ndim * ndim), vol_j
-real(wp) :: ps_i(ndim), det_i, wdiff, t_w(g%max_nb + lanes - 1)
+real(rk) :: pg_i(ndim), kgc_i(ndim * ndim), vol_j
+real(rk) :: ps_i(ndim), det_i, wdiff, t_w(g%max_nb + lanes - 1)
 logical :: diff_form
 ! strain average and shifting sums (optional terms)
-real(wp) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r
-real(wp) :: shift(ndim), nrm(ndim), len_n, len_s
+real(rk) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r
+real(rk) :: shift(ndim), nrm(ndim), len_n, len_s
 logical :: do_avg, do_shift, walk_seam_rule
 ! per-thread scratch of the passes, one slot per list entry, component-major (structure of arrays)
 ! so that the pair pass reads and writes unit-stride data and the compiler vectorises it; the
 ! slots past the m pairs, up to a multiple of `lanes`, hold zero-weight padding
 integer :: jl(g%max_nb + lanes - 1)
-real(wp) :: drl(g%max_nb + lanes - 1, ndim), r2l(g%max_nb + lanes - 1), t_drho(g%max_nb + lanes - 1), &
+real(rk) :: drl(g%max_nb + lanes - 1, ndim), r2l(g%max_nb + lanes - 1), t_drho(g%max_nb + lanes - 1), &
             t_acc(g%max_nb + lanes - 1, ndim), t_xsph(g%max_nb + lanes - 1, ndim), t_f(g%max_nb + lanes - 1), &
             t_vmax(g%max_nb + lanes - 1), ddt, drho_h
 ! the neighbours' fields gathered into their list slots (the pair pass's only indirect loads);
 ! n_fluid is 1 for a fluid neighbour, 0 for a wall or a padding slot
-real(wp) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndim), n_mass(g%max_nb + lanes - 1), &
+real(rk) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndim), n_mass(g%max_nb + lanes - 1), &
             n_rho(g%max_nb + lanes - 1), n_pr(g%max_nb + lanes - 1), n_vol(g%max_nb + lanes - 1), &
             n_fluid(g%max_nb + lanes - 1), n_sound(g%max_nb + lanes - 1), n_nu_t(g%max_nb + lanes - 1), &
             n_tau(g%max_nb + lanes - 1)
@@ -62,15 +67,33 @@ real(wp) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndi
 ! compiler vectorises them, and the order of the additions is fixed in the source: the result is
 ! the same whatever the vector width (native or portable build) and the number of threads.
 integer :: k0, l, mp
-real(wp) :: l_drho(lanes), l_acc(lanes, ndim), l_xsph(lanes, ndim), l_grad(lanes, ndim * ndim), &
+real(rk) :: l_drho(lanes), l_acc(lanes, ndim), l_xsph(lanes, ndim), l_grad(lanes, ndim * ndim), &
             l_pg(lanes, ndim), l_ps(lanes, ndim), l_kgc(lanes, ndim * ndim), l_num(lanes), l_den(lanes), l_s(lanes), &
             l_gc(lanes, ndim), l_gn(lanes, ndim), l_div(lanes), l_gu(lanes, ndim * ndim), l_grho(lanes, ndim), &
             l_gw(lanes, ndim), l_vj(lanes), l_t(lanes)
+
+! the kernel's and the pair terms' constants in kind rk
+real(rk) :: k_h, k_inv_h, k_w0, p_alpha, p_delta_h_c0, p_eta2, p_inv_w_dp, p_nu0, p_nu_t_weight, &
+            p_rho0_g_over_c2, p_shift_diffusion, p_shift_inv_w_dx, p_shift_max, p_shift_surface_div
 
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
 sa = max(1, g%sym_axis)
 sc = g%sym_coord
+k_h = real(ker%h, rk)
+k_inv_h = real(ker%inv_h, rk)
+k_w0 = real(ker%w0, rk)
+p_alpha = real(prm%alpha, rk)
+p_delta_h_c0 = real(prm%delta_h_c0, rk)
+p_eta2 = real(prm%eta2, rk)
+p_inv_w_dp = real(prm%inv_w_dp, rk)
+p_nu0 = real(prm%nu0, rk)
+p_nu_t_weight = real(prm%nu_t_weight, rk)
+p_rho0_g_over_c2 = real(prm%rho0_g_over_c2, rk)
+p_shift_diffusion = real(prm%shift%diffusion, rk)
+p_shift_inv_w_dx = real(prm%shift%inv_w_dx, rk)
+p_shift_max = real(prm%shift%max_shift, rk)
+p_shift_surface_div = real(prm%shift%surface_div, rk)
 diff_form = prm%pressure_form == 1
 walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
@@ -78,7 +101,9 @@ do_shift = prm%shift%active
 !$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift, walk_seam_rule) &
+!$omp          do_avg, do_shift, walk_seam_rule, k_h, k_inv_h, k_w0, p_alpha, p_delta_h_c0, p_eta2, p_inv_w_dp) &
+!$omp   shared(p_nu0, p_nu_t_weight, p_rho0_g_over_c2, p_shift_diffusion, p_shift_inv_w_dx, p_shift_max) &
+!$omp   shared(p_shift_surface_div) private(dr, r2, nu_t_i) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
@@ -86,36 +111,37 @@ do_shift = prm%shift%active
 !$omp   private(k0, l, mp, l_drho, l_acc, l_xsph, l_grad, l_pg, l_ps, l_kgc, l_num, l_den, l_gc, l_gn, l_div, l_gu) &
 !$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
-!$omp           xi, vi, dr, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
-!$omp           r2, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, &
+!$omp           xi, vi, drp, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
+!$omp           r2p, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, &
 !$omp           seam_i)
 do i = 1, n
   seam_i = grid_near_seam(g, pos(:, i))
-  drho_i = 0.0_wp
-  acc_i = 0.0_wp
-  xsph_i = 0.0_wp
-  vmax_i = 0.0_wp
+  drho_i = 0.0_rk
+  acc_i = 0.0_rk
+  xsph_i = 0.0_rk
+  vmax_i = 0.0_rk
   rho_i = rho(i)
   pr_i = p_over_rho2(i)
   c_i = sound(i)
-  if (pair_kind >= pair_sps_stress) grad_i = 0.0_wp
+  nu_t_i = nu_t(i)
+  if (pair_kind >= pair_sps_stress) grad_i = 0.0_rk
   if (diff_form) then
-    pg_i = 0.0_wp
-    kgc_i = 0.0_wp
-    ps_i = 0.0_wp
+    pg_i = 0.0_rk
+    kgc_i = 0.0_rk
+    ps_i = 0.0_rk
   end if
   if (do_avg) then
     ! the particle itself is part of the kernel average
-    vol_j = vol(i) * ker%w0
+    vol_j = vol(i) * k_w0
     num_s = vol_j * strain(i)
     den_s = vol_j
   end if
   if (do_shift) then
-    grad_c = 0.0_wp
-    grad_n = 0.0_wp
-    grad_u = 0.0_wp
-    grad_rho = 0.0_wp
-    div_r = 0.0_wp
+    grad_c = 0.0_rk
+    grad_n = 0.0_rk
+    grad_u = 0.0_rk
+    grad_rho = 0.0_rk
+    div_r = 0.0_rk
   end if
   ! image 1: i itself over its normal entries; image 2 (near a symmetry plane): i reflected
   ! over its mirror entries, vector results reflected back (sgn)
@@ -156,36 +182,36 @@ do i = 1, n
       ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
       ! vectorises it (the same operations in the same order per pair as a scalar loop: bitwise)
       do k = 1, m
-        r2 = r2l(k)
-        r = sqrt(r2)
-        q = r * ker%inv_h
+        r2p = r2l(k)
+        r = sqrt(r2p)
+        q = r * k_inv_h
         include 'sph_kernel_eval.inc'
         do a = 1, ndim
-          dr(a) = drl(k, a)
-          gradw(a) = f * dr(a)
+          drp(a) = drl(k, a)
+          gradw(a) = f * drp(a)
           dv(a) = vi(a) - n_vel(k, a)
           ! viscous terms see the wall's no-slip ghost velocity (vel_visc = vel for fluid)
           dvv(a) = vi(a) - n_vvisc(k, a)
         end do
         ! continuity: d rho_i/dt = sum_j m_j v_ij . grad_i W_ij
         t_drho(k) = n_mass(k) * sum(dv * gradw)
-        vdotr = sum(dvv * dr)
-        inv_r2eta = 1.0_wp / (r2 + prm%eta2)
-        inv_rho_bar = 2.0_wp / (rho_i + n_rho(k))
+        vdotr = sum(dvv * drp)
+        inv_r2eta = 1.0_rk / (r2p + p_eta2)
+        inv_rho_bar = 2.0_rk / (rho_i + n_rho(k))
         ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
         coef = pr_i + n_pr(k)
         select case (pair_kind)
         case (pair_artificial)
           ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
           ! min() instead of a branch: receding pairs add exactly zero
-          mu = ker%h * min(vdotr, 0.0_wp) * inv_r2eta
-          coef = coef - prm%alpha * 0.5_wp * (c_i + n_sound(k)) * mu * inv_rho_bar
+          mu = k_h * min(vdotr, 0.0_rk) * inv_r2eta
+          coef = coef - p_alpha * 0.5_rk * (c_i + n_sound(k)) * mu * inv_rho_bar
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * coef) * gradw(a)
           end do
         case (pair_laminar)
           ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
-          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          lam = 2.0_rk * p_nu0 * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * coef) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
@@ -197,22 +223,22 @@ do i = 1, n
           if (pair_kind == pair_sps_eddy_harmonic) then
             ! harmonic mean between fluid particles (a jump of nu_t across the kernel passes the
             ! flux of the smaller side, as in a series of resistances); nu_t,i / 2 with a wall
-            nu_pair = n_fluid(k) * (2.0_wp * nu_t(i) * n_nu_t(k) / max(nu_t(i) + n_nu_t(k), tiny(1.0_wp))) &
-                      + (1.0_wp - n_fluid(k)) * 0.5_wp * (nu_t(i) + n_nu_t(k))
+            nu_pair = n_fluid(k) * (2.0_rk * nu_t_i * n_nu_t(k) / max(nu_t_i + n_nu_t(k), tiny(1.0_rk))) &
+                      + (1.0_rk - n_fluid(k)) * 0.5_rk * (nu_t_i + n_nu_t(k))
           else
-            nu_pair = prm%nu_t_weight * (nu_t(i) + n_nu_t(k))
+            nu_pair = p_nu_t_weight * (nu_t_i + n_nu_t(k))
           end if
-          lam = 2.0_wp * (prm%nu0 + nu_pair) * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          lam = 2.0_rk * (p_nu0 + nu_pair) * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * (coef - (tau_i(1) + n_tau(k)))) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
         case default
           ! laminar + SPS in stress form: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W
           ! (sph_turbulence), the eddy viscosity acting through the stress alone
-          lam = 2.0_wp * prm%nu0 * inv_rho_bar * sum(dr * gradw) * inv_r2eta
+          lam = 2.0_rk * p_nu0 * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           j = jl(k)
           do a = 1, ndim
-            stress(a) = 0.0_wp
+            stress(a) = 0.0_rk
             do b = 1, ndim
               stress(a) = stress(a) + (tau_i(a + ndim * (b - 1)) + sps_tau(a + ndim * (b - 1), j)) * gradw(b)
             end do
@@ -233,47 +259,47 @@ do i = 1, n
       mp = lanes * ((m + lanes - 1) / lanes)
       do k = m + 1, mp
         jl(k) = i
-        drl(k, :) = 0.0_wp
-        r2l(k) = 0.0_wp
-        t_drho(k) = 0.0_wp
-        t_acc(k, :) = 0.0_wp
-        t_xsph(k, :) = 0.0_wp
-        t_vmax(k) = 0.0_wp
-        t_f(k) = 0.0_wp
-        t_w(k) = 0.0_wp
-        n_vel(k, :) = 0.0_wp
-        n_vvisc(k, :) = 0.0_wp
-        n_mass(k) = 0.0_wp
+        drl(k, :) = 0.0_rk
+        r2l(k) = 0.0_rk
+        t_drho(k) = 0.0_rk
+        t_acc(k, :) = 0.0_rk
+        t_xsph(k, :) = 0.0_rk
+        t_vmax(k) = 0.0_rk
+        t_f(k) = 0.0_rk
+        t_w(k) = 0.0_rk
+        n_vel(k, :) = 0.0_rk
+        n_vvisc(k, :) = 0.0_rk
+        n_mass(k) = 0.0_rk
         n_rho(k) = rho_i
-        n_pr(k) = 0.0_wp
-        n_vol(k) = 0.0_wp
-        n_fluid(k) = 0.0_wp
+        n_pr(k) = 0.0_rk
+        n_vol(k) = 0.0_rk
+        n_fluid(k) = 0.0_rk
       end do
       ! optional terms in loops of their own, so that the pair pass above stays branch-free
       if (prm%tensile) then
         ! tensile correction (Monaghan 2000): + m_j (R_i + R_j) (W / W(dp))^4 in the pressure coefficient
         do k = 1, m
-          t_acc(k, :) = t_acc(k, :) + (n_mass(k) * (tensile_r(pr_i) + tensile_r(n_pr(k))) &
-                        * (t_w(k) * prm%inv_w_dp)**4 * t_f(k)) * drl(k, :)
+          t_acc(k, :) = t_acc(k, :) + (n_mass(k) * (real(tensile_r(real(pr_i, wp)), rk) + real(tensile_r(real(n_pr(k), wp)), rk)) &
+                        * (t_w(k) * p_inv_w_dp)**4 * t_f(k)) * drl(k, :)
         end do
       end if
-      if (prm%delta > 0.0_wp) then
+      if (prm%delta > 0.0_rk) then
         ! density diffusion (Molteni & Colagrossi 2009) between fluid particles, on the density
         ! minus its hydrostatic part (Fourtakas et al. 2019) so that it does not flatten the
         ! hydrostatic profile: + delta h c0 sum_j 2 (rho_ji - rho^H_ji) r_ji.grad W / (r^2+eta^2) V_j
         do k = 1, m
-          drho_h = prm%rho0_g_over_c2 * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
-          ddt = prm%delta_h_c0 * 2.0_wp * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
-                / (r2l(k) + prm%eta2) * n_vol(k)
+          drho_h = p_rho0_g_over_c2 * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
+          ddt = p_delta_h_c0 * 2.0_rk * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
+                / (r2l(k) + p_eta2) * n_vol(k)
           t_drho(k) = t_drho(k) + ddt * n_fluid(k)
         end do
       end if
       ! the sums (lanes: see the declarations)
       ! lane 1 starts from the running sums (so that with one lane the additions are those of a
       ! plain loop over the list, image after image)
-      l_drho = 0.0_wp
-      l_acc = 0.0_wp
-      l_xsph = 0.0_wp
+      l_drho = 0.0_rk
+      l_acc = 0.0_rk
+      l_xsph = 0.0_rk
       l_drho(1) = drho_i
       l_acc(1, :) = acc_i
       l_xsph(1, :) = xsph_i
@@ -297,7 +323,7 @@ do i = 1, n
       end do
       if (pair_kind >= pair_sps_stress) then
         ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
-        l_grad = 0.0_wp
+        l_grad = 0.0_rk
         l_grad(1, :) = grad_i
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
@@ -320,9 +346,9 @@ do i = 1, n
       if (diff_form) then
         ! S = sum_j V_j (P_j - P_i) grad_i W_ij and M = -sum_j V_j f r_ij (x) r_ij (= I in a full
         ! support), so that M^-1 S is exact for a linear pressure field
-        l_pg = 0.0_wp
-        l_ps = 0.0_wp
-        l_kgc = 0.0_wp
+        l_pg = 0.0_rk
+        l_ps = 0.0_rk
+        l_kgc = 0.0_rk
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           do l = 1, lanes
@@ -355,8 +381,8 @@ do i = 1, n
       end if
       if (do_avg) then
         ! the modified SPS: Shepard average of the strain rate over the fluid neighbours (sph_turbulence)
-        l_num = 0.0_wp
-        l_den = 0.0_wp
+        l_num = 0.0_rk
+        l_den = 0.0_rk
         l_num(1) = num_s
         l_den(1) = den_s
         !GCC$ novector
@@ -364,7 +390,7 @@ do i = 1, n
           do l = 1, lanes
             k = k0 + l
             l_vj(l) = n_vol(k) * t_w(k) * n_fluid(k)
-            l_num(l) = l_num(l) + l_vj(l) * strain(jl(k))
+            l_num(l) = l_num(l) + l_vj(l) * real(strain(jl(k)), rk)
             l_den(l) = l_den(l) + l_vj(l)
           end do
         end do
@@ -376,11 +402,11 @@ do i = 1, n
         ! (walls count, so fluid is not shifted into them), the plain gradient and the divergence of
         ! position for the free-surface test, and the fluid's velocity and density gradients for the
         ! first-order corrections; a mirror image's vectors are reflected back (sgn)
-        l_gc = 0.0_wp
-        l_gn = 0.0_wp
-        l_div = 0.0_wp
-        l_gu = 0.0_wp
-        l_grho = 0.0_wp
+        l_gc = 0.0_rk
+        l_gn = 0.0_rk
+        l_div = 0.0_rk
+        l_gu = 0.0_rk
+        l_grho = 0.0_rk
         l_gc(1, :) = grad_c
         l_gn(1, :) = grad_n
         l_div(1) = div_r
@@ -393,7 +419,7 @@ do i = 1, n
           do l = 1, lanes
             k = k0 + l
             ! clump (the anti-clumping factor) times V_j, and V_j for the fluid only
-            l_t(l) = n_vol(k) * (1.0_wp + 0.2_wp * (t_w(k) * prm%shift%inv_w_dx)**4)
+            l_t(l) = n_vol(k) * (1.0_rk + 0.2_rk * (t_w(k) * p_shift_inv_w_dx)**4)
             l_vj(l) = n_vol(k) * n_fluid(k)
             l_div(l) = l_div(l) - n_vol(k) * t_f(k) * r2l(k)
           end do
@@ -431,11 +457,11 @@ do i = 1, n
       ! boundary particles: continuity only, over their fluid neighbours
       do k = 1, m
         j = jl(k)
-        dr = drl(k, :)
+        drp = drl(k, :)
         r = sqrt(r2l(k))
-        q = r * ker%inv_h
+        q = r * k_inv_h
         include 'sph_kernel_eval.inc'
-        gradw = f * dr
+        gradw = f * drp
         dv = vi - vel(:, j)
         drho_i = drho_i + mass(j) * sum(dv * gradw)
       end do
@@ -445,26 +471,26 @@ do i = 1, n
     ! the corrected difference in a (nearly) full support, blended into the symmetric form
     ! where the support is truncated (free surface, splashes): there the correction is
     ! ill-conditioned and unstable, while the symmetric form's P ~ 0 makes its residue small
-    det_i = kgc_det(ndim, kgc_i)
-    wdiff = min(max((det_i - 0.45_wp) / 0.25_wp, 0.0_wp), 1.0_wp)
+    det_i = real(kgc_det(ndim, real(kgc_i, wp)), rk)
+    wdiff = min(max((det_i - 0.45_rk) / 0.25_rk, 0.0_rk), 1.0_rk)
     ! the sums above hold the symmetric pressure term (-ps_i): swap the share wdiff of it
-    acc_i = acc_i + wdiff * (ps_i - kgc_solve(ndim, kgc_i, pg_i) / rho_i)
+    acc_i = acc_i + wdiff * (ps_i - real(kgc_solve(ndim, real(kgc_i, wp), real(pg_i, wp)), rk) / rho_i)
   end if
   if (kind(i) == kind_fluid) then
     if (do_avg) strain_avg(i) = num_s / den_s
     if (do_shift) then
-      ! dr = -D grad C; on a free surface only its tangential part, so particles are not pushed
+      ! drp = -D grad C; on a free surface only its tangential part, so particles are not pushed
       ! out of the fluid (the normal points out of the fluid, against the plain gradient)
-      shift = -prm%shift%diffusion * grad_c
-      if (div_r < prm%shift%surface_div) then
+      shift = -p_shift_diffusion * grad_c
+      if (div_r < p_shift_surface_div) then
         len_n = sqrt(sum(grad_n * grad_n))
-        if (len_n > 0.0_wp) then
+        if (len_n > 0.0_rk) then
           nrm = -grad_n / len_n
           shift = shift - sum(shift * nrm) * nrm
         end if
       end if
       len_s = sqrt(sum(shift * shift))
-      if (len_s > prm%shift%max_shift) shift = shift * (prm%shift%max_shift / len_s)
+      if (len_s > p_shift_max) shift = shift * (p_shift_max / len_s)
       shift_out(1:ndim, i) = shift
       do a = 1, ndim
         shift_out(ndim + a, i) = sum(grad_u(a, :) * shift)
@@ -473,7 +499,7 @@ do i = 1, n
     end if
   else
     if (do_avg) strain_avg(i) = strain(i)
-    if (do_shift) shift_out(:, i) = 0.0_wp
+    if (do_shift) shift_out(:, i) = 0.0_rk
   end if
   acc(:, i) = acc_i
   xsph(:, i) = xsph_i

@@ -1,8 +1,8 @@
 !> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
 module sph_solver
-  use sph_kinds, only: wp, max_dim, errmsg_len, err_nonfinite, err_density, err_domain, err_dt_collapse
+  use sph_kinds, only: wp, sp, max_dim, errmsg_len, err_nonfinite, err_density, err_domain, err_dt_collapse
   use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, visc_sps_modified, sps_pair_mean_harmonic, &
-                         integrator_symplectic, integrator_verlet
+                         integrator_symplectic, integrator_verlet, pair_precision_single
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
@@ -134,6 +134,7 @@ contains
       s%pair%delta = opt%density_diffusion
       s%pair%pressure_form = opt%pressure_gradient
       s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form, opt%sps_pair_mean == sps_pair_mean_harmonic)
+      s%pair%pair_real = merge(sp, wp, opt%pair_precision == pair_precision_single)
       if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)

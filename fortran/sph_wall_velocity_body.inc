@@ -3,6 +3,7 @@
 ! no-slip ghost velocity -sum_f v_f W_if / sum_f W_if over fluid neighbours f (Adami et al. 2012,
 ! wall at rest); fluid particles keep their own velocity. A boundary particle lists fluid
 ! neighbours only.
+integer, parameter :: kk = wp   ! the real kind of the inlined kernel (sph_kernel_eval.inc)
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n), vel(ndim, n)
 integer, intent(in) :: kind(n)

@@ -12,13 +12,15 @@ from sphysics_rough.case import load_case
 out = {}
 for name, until, over in (("dambreak", 0.04, {}), ("poiseuille", 0.5, {}), ("still_water", 0.05, {}),
                           ("dambreak3d", 0.03, {}), ("poiseuille3d", 0.3, {}),
-                          ("condition8", 0.1, {"physics.shifting": 2.0, "physics.density_diffusion": 0.1})):
+                          ("condition8", 0.1, {"physics.shifting": 2.0, "physics.density_diffusion": 0.1}),
+                          ("dambreak3d", 0.03, {"physics.pair_precision": "single"})):
     cfg = load_case(name, quick=True, overrides=over)
     sim = sr.Simulation(cfg)
     sim.run(until=until, output_every=until, progress=False)
+    tag = name + "_single" * (over.get("physics.pair_precision") == "single")
     for k, v in sim.state().items():
-        out[f"{name}_{k}"] = v
-    out[f"{name}_step"] = np.array([sim.step])
+        out[f"{tag}_{k}"] = v
+    out[f"{tag}_step"] = np.array([sim.step])
 np.savez(sys.argv[1], threads=np.array([sr.max_threads()]), **out)
 """
 

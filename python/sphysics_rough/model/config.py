@@ -193,6 +193,7 @@ class PhysicsConfig(_Section):
     pressure_split: bool = _core_field("physics.pressure_split", False)
     sps_form: str = _core_field("physics.sps_form", "stress")
     sps_pair_mean: str = _core_field("physics.sps_pair_mean", "arithmetic")
+    pair_precision: str = _core_field("physics.pair_precision", "double")
     sps_cs: float = _core_field("physics.sps_cs", 0.12)
     sps_ci: float = _core_field("physics.sps_ci", 0.0066)
     sps_blend: float = _core_field("physics.sps_blend", 1.0)
