@@ -72,28 +72,10 @@ real(rk) :: l_drho(lanes), l_acc(lanes, ndim), l_xsph(lanes, ndim), l_grad(lanes
             l_gc(lanes, ndim), l_gn(lanes, ndim), l_div(lanes), l_gu(lanes, ndim * ndim), l_grho(lanes, ndim), &
             l_gw(lanes, ndim), l_vj(lanes), l_t(lanes)
 
-! the kernel's and the pair terms' constants in kind rk
-real(rk) :: k_h, k_inv_h, k_w0, p_alpha, p_delta_h_c0, p_eta2, p_inv_w_dp, p_nu0, p_nu_t_weight, &
-            p_rho0_g_over_c2, p_shift_diffusion, p_shift_inv_w_dx, p_shift_max, p_shift_surface_div
-
 period = g%period(1:ndim)
 inv_period = g%inv_period(1:ndim)
 sa = max(1, g%sym_axis)
 sc = g%sym_coord
-k_h = real(ker%h, rk)
-k_inv_h = real(ker%inv_h, rk)
-k_w0 = real(ker%w0, rk)
-p_alpha = real(prm%alpha, rk)
-p_delta_h_c0 = real(prm%delta_h_c0, rk)
-p_eta2 = real(prm%eta2, rk)
-p_inv_w_dp = real(prm%inv_w_dp, rk)
-p_nu0 = real(prm%nu0, rk)
-p_nu_t_weight = real(prm%nu_t_weight, rk)
-p_rho0_g_over_c2 = real(prm%rho0_g_over_c2, rk)
-p_shift_diffusion = real(prm%shift%diffusion, rk)
-p_shift_inv_w_dx = real(prm%shift%inv_w_dx, rk)
-p_shift_max = real(prm%shift%max_shift, rk)
-p_shift_surface_div = real(prm%shift%surface_div, rk)
 diff_form = prm%pressure_form == 1
 walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
@@ -101,9 +83,7 @@ do_shift = prm%shift%active
 !$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift, walk_seam_rule, k_h, k_inv_h, k_w0, p_alpha, p_delta_h_c0, p_eta2, p_inv_w_dp) &
-!$omp   shared(p_nu0, p_nu_t_weight, p_rho0_g_over_c2, p_shift_diffusion, p_shift_inv_w_dx, p_shift_max) &
-!$omp   shared(p_shift_surface_div) private(dr, r2, nu_t_i) &
+!$omp          do_avg, do_shift, walk_seam_rule) private(dr, r2, nu_t_i) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
@@ -132,7 +112,7 @@ do i = 1, n
   end if
   if (do_avg) then
     ! the particle itself is part of the kernel average
-    vol_j = vol(i) * k_w0
+    vol_j = vol(i) * real(ker%w0, rk)
     num_s = vol_j * strain(i)
     den_s = vol_j
   end if
@@ -184,7 +164,7 @@ do i = 1, n
       do k = 1, m
         r2p = r2l(k)
         r = sqrt(r2p)
-        q = r * k_inv_h
+        q = r * real(ker%inv_h, rk)
         include 'sph_kernel_eval.inc'
         do a = 1, ndim
           drp(a) = drl(k, a)
@@ -196,7 +176,7 @@ do i = 1, n
         ! continuity: d rho_i/dt = sum_j m_j v_ij . grad_i W_ij
         t_drho(k) = n_mass(k) * sum(dv * gradw)
         vdotr = sum(dvv * drp)
-        inv_r2eta = 1.0_rk / (r2p + p_eta2)
+        inv_r2eta = 1.0_rk / (r2p + real(prm%eta2, rk))
         inv_rho_bar = 2.0_rk / (rho_i + n_rho(k))
         ! symmetric pressure term: -sum_j m_j (P_i/rho_i^2 + P_j/rho_j^2) grad_i W_ij
         coef = pr_i + n_pr(k)
@@ -204,14 +184,14 @@ do i = 1, n
         case (pair_artificial)
           ! Monaghan (1992): Pi_ij = -alpha c_bar mu_ij / rho_bar for approaching pairs;
           ! min() instead of a branch: receding pairs add exactly zero
-          mu = k_h * min(vdotr, 0.0_rk) * inv_r2eta
-          coef = coef - p_alpha * 0.5_rk * (c_i + n_sound(k)) * mu * inv_rho_bar
+          mu = real(ker%h, rk) * min(vdotr, 0.0_rk) * inv_r2eta
+          coef = coef - real(prm%alpha, rk) * 0.5_rk * (c_i + n_sound(k)) * mu * inv_rho_bar
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * coef) * gradw(a)
           end do
         case (pair_laminar)
           ! laminar, Lo & Shao (2002): + sum_j m_j 4 nu0 r_ij.grad W / ((rho_i+rho_j)(r^2+eta^2)) v_ij
-          lam = 2.0_rk * p_nu0 * inv_rho_bar * sum(drp * gradw) * inv_r2eta
+          lam = 2.0_rk * real(prm%nu0, rk) * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * coef) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
@@ -226,16 +206,16 @@ do i = 1, n
             nu_pair = n_fluid(k) * (2.0_rk * nu_t_i * n_nu_t(k) / max(nu_t_i + n_nu_t(k), tiny(1.0_rk))) &
                       + (1.0_rk - n_fluid(k)) * 0.5_rk * (nu_t_i + n_nu_t(k))
           else
-            nu_pair = p_nu_t_weight * (nu_t_i + n_nu_t(k))
+            nu_pair = real(prm%nu_t_weight, rk) * (nu_t_i + n_nu_t(k))
           end if
-          lam = 2.0_rk * (p_nu0 + nu_pair) * inv_rho_bar * sum(drp * gradw) * inv_r2eta
+          lam = 2.0_rk * (real(prm%nu0, rk) + nu_pair) * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           do a = 1, ndim
             t_acc(k, a) = (n_mass(k) * (coef - (tau_i(1) + n_tau(k)))) * gradw(a) - (n_mass(k) * lam) * dvv(a)
           end do
         case default
           ! laminar + SPS in stress form: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W
           ! (sph_turbulence), the eddy viscosity acting through the stress alone
-          lam = 2.0_rk * p_nu0 * inv_rho_bar * sum(drp * gradw) * inv_r2eta
+          lam = 2.0_rk * real(prm%nu0, rk) * inv_rho_bar * sum(drp * gradw) * inv_r2eta
           j = jl(k)
           do a = 1, ndim
             stress(a) = 0.0_rk
@@ -280,7 +260,7 @@ do i = 1, n
         ! tensile correction (Monaghan 2000): + m_j (R_i + R_j) (W / W(dp))^4 in the pressure coefficient
         do k = 1, m
           t_acc(k, :) = t_acc(k, :) + (n_mass(k) * (real(tensile_r(real(pr_i, wp)), rk) + real(tensile_r(real(n_pr(k), wp)), rk)) &
-                        * (t_w(k) * p_inv_w_dp)**4 * t_f(k)) * drl(k, :)
+                        * (t_w(k) * real(prm%inv_w_dp, rk))**4 * t_f(k)) * drl(k, :)
         end do
       end if
       if (prm%delta > 0.0_rk) then
@@ -288,9 +268,9 @@ do i = 1, n
         ! minus its hydrostatic part (Fourtakas et al. 2019) so that it does not flatten the
         ! hydrostatic profile: + delta h c0 sum_j 2 (rho_ji - rho^H_ji) r_ji.grad W / (r^2+eta^2) V_j
         do k = 1, m
-          drho_h = p_rho0_g_over_c2 * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
-          ddt = p_delta_h_c0 * 2.0_rk * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
-                / (r2l(k) + p_eta2) * n_vol(k)
+          drho_h = real(prm%rho0_g_over_c2, rk) * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
+          ddt = real(prm%delta_h_c0, rk) * 2.0_rk * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
+                / (r2l(k) + real(prm%eta2, rk)) * n_vol(k)
           t_drho(k) = t_drho(k) + ddt * n_fluid(k)
         end do
       end if
@@ -419,7 +399,7 @@ do i = 1, n
           do l = 1, lanes
             k = k0 + l
             ! clump (the anti-clumping factor) times V_j, and V_j for the fluid only
-            l_t(l) = n_vol(k) * (1.0_rk + 0.2_rk * (t_w(k) * p_shift_inv_w_dx)**4)
+            l_t(l) = n_vol(k) * (1.0_rk + 0.2_rk * (t_w(k) * real(prm%shift%inv_w_dx, rk))**4)
             l_vj(l) = n_vol(k) * n_fluid(k)
             l_div(l) = l_div(l) - n_vol(k) * t_f(k) * r2l(k)
           end do
@@ -459,7 +439,7 @@ do i = 1, n
         j = jl(k)
         drp = drl(k, :)
         r = sqrt(r2l(k))
-        q = r * k_inv_h
+        q = r * real(ker%inv_h, rk)
         include 'sph_kernel_eval.inc'
         gradw = f * drp
         dv = vi - vel(:, j)
@@ -481,8 +461,8 @@ do i = 1, n
     if (do_shift) then
       ! drp = -D grad C; on a free surface only its tangential part, so particles are not pushed
       ! out of the fluid (the normal points out of the fluid, against the plain gradient)
-      shift = -p_shift_diffusion * grad_c
-      if (div_r < p_shift_surface_div) then
+      shift = -real(prm%shift%diffusion, rk) * grad_c
+      if (div_r < real(prm%shift%surface_div, rk)) then
         len_n = sqrt(sum(grad_n * grad_n))
         if (len_n > 0.0_rk) then
           nrm = -grad_n / len_n
@@ -490,7 +470,7 @@ do i = 1, n
         end if
       end if
       len_s = sqrt(sum(shift * shift))
-      if (len_s > p_shift_max) shift = shift * (p_shift_max / len_s)
+      if (len_s > real(prm%shift%max_shift, rk)) shift = shift * (real(prm%shift%max_shift, rk) / len_s)
       shift_out(1:ndim, i) = shift
       do a = 1, ndim
         shift_out(ndim + a, i) = sum(grad_u(a, :) * shift)
