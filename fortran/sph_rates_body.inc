@@ -263,7 +263,7 @@ do i = 1, n
                         * (t_w(k) * real(prm%inv_w_dp, rk))**4 * t_f(k)) * drl(k, :)
         end do
       end if
-      if (prm%delta > 0.0_rk) then
+      if (prm%delta > 0.0_wp) then
         ! density diffusion (Molteni & Colagrossi 2009) between fluid particles, on the density
         ! minus its hydrostatic part (Fourtakas et al. 2019) so that it does not flatten the
         ! hydrostatic profile: + delta h c0 sum_j 2 (rho_ji - rho^H_ji) r_ji.grad W / (r^2+eta^2) V_j
@@ -459,7 +459,7 @@ do i = 1, n
   if (kind(i) == kind_fluid) then
     if (do_avg) strain_avg(i) = num_s / den_s
     if (do_shift) then
-      ! drp = -D grad C; on a free surface only its tangential part, so particles are not pushed
+      ! shift = -D grad C; on a free surface only its tangential part, so particles are not pushed
       ! out of the fluid (the normal points out of the fluid, against the plain gradient)
       shift = -real(prm%shift%diffusion, rk) * grad_c
       if (div_r < real(prm%shift%surface_div, rk)) then
