@@ -186,3 +186,34 @@ def test_table_3_1_rows_against_the_rough_log_law():
 
     assert abs(implied(8)) < 0.01
     assert implied(2) < -0.10 and implied(1) < -0.08
+
+
+def test_intensities_against_nezu_score_the_outer_band_only():
+    import pandas as pd
+    depth, u_star = 0.1, 0.044
+    y = np.linspace(0.005, 0.095, 19)
+    law = {c: reference.NEZU_INTENSITY[c] * np.exp(-y / depth) * u_star for c in ("u", "w")}
+    # u on the law in the band and far off outside it; w 20 % low everywhere
+    inside = (y >= 0.02 - 1e-12) & (y <= 0.08 + 1e-12)   # 0.2-0.8 h: 13 of the 19 probes
+    u = np.where(inside, law["u"], 5.0 * law["u"])
+    prof = pd.DataFrame({"height": y, "u_rms": u, "w_rms": 0.8 * law["w"]})
+    res = analysis.intensities_against_nezu(prof, depth, u_star).set_index("component")
+    assert list(res.index) == ["u", "w"]
+    assert res.loc["u", "max_deviation"] < 1e-12 and abs(res.loc["u", "mean_ratio"] - 1) < 1e-12
+    assert abs(res.loc["w", "mean_ratio"] - 0.8) < 1e-12 and abs(res.loc["w", "max_deviation"] - 0.2) < 1e-12
+    assert res.loc["u", "points"] == 13 == inside.sum()
+    with pytest.raises(ValueError, match="u_star"):
+        analysis.intensities_against_nezu(prof, depth, 0.0)
+    with pytest.raises(ValueError, match="band"):
+        analysis.intensities_against_nezu(prof, depth, u_star, band=(0.8, 0.2))
+
+
+def test_stress_against_linear_gives_the_largest_relative_deviation():
+    import pandas as pd
+    depth, u_star = 0.1, 0.044
+    y = np.linspace(0.01, 0.09, 9)
+    exact = u_star ** 2 * (1 - y / depth)
+    bump = np.where(np.isclose(y, 0.05), 1.1, 1.0)   # +10 % at mid-depth only
+    res = analysis.stress_against_linear(pd.DataFrame({"height": y, "total": exact * bump}), depth, u_star)
+    assert res["points"] == 7 and abs(res["max_deviation"] - 0.1) < 1e-12
+    assert abs(res["mean_ratio"] - (1 + 0.1 / 7)) < 1e-12

@@ -183,7 +183,8 @@ def test_report_command_writes_figures_and_table(tmp_path):
     assert report.main([str(run / "probes.h5"), "--from", "0.1", "--out", str(tmp_path / "rep")]) == 0
     text = (tmp_path / "rep" / "report.md").read_text()
     for row in ("U (bulk velocity)", "ks (log-law fit)", "rms surface elevation", "sigma of W(r)", "L0 of W(r)",
-                "height of the velocity maximum", "Horoshenkov et al. 2013"):
+                "height of the velocity maximum", "Horoshenkov et al. 2013",
+                "intensities against Nezu (1977), 0.2-0.8 h", "total shear stress against rho u*^2 (1 - y/h)"):
         assert row in text, row
     # a kind without its own analysis (the pressure probe) is reported by its declared values
     assert "| pressure | 0 | 0.2, 0.05 | p |" in text and "| Pa |" in text

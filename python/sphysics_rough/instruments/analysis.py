@@ -15,6 +15,9 @@ fluctuations are the resolved ones (the SPS part of the stress is not in them).
 - bed_shear_reynolds: tau_b = rho (-<u'w'>) at a height above the datum (12 mm, as the flume).
 - bed_shear_total: the total stress rho (-<u'w'> + nu dU/dz) fitted linearly over the depth and
   extrapolated to the datum (uniform flow: tau(y) = tau_0 (1 - y/h)).
+- intensities_against_nezu, stress_against_linear: a profile's intensities and total shear
+  stress scored against Nezu's exponential laws and 1 - y/h over a band of the depth (the
+  3D/profile issue's targets: within 25 % and 15 % over 0.2 <= y/h <= 0.8).
 - surface_statistics, elevation_spectrum: mean, rms and spectra of the wave probes.
 - spatial_correlation, fit_correlation: W(r) from probe pairs and its fit,
   W(r) = exp(-r^2 / (2 sigma^2)) cos(2 pi r / L0) (Horoshenkov et al. 2013).
@@ -32,7 +35,7 @@ from scipy import optimize, signal, stats
 
 from ..core.io import AXIS_NAMES, VELOCITY_NAMES
 from ..core.probes import ProbeData
-from .reference import C_ROUGH, CORRELATION_CONVENTION, KAPPA
+from .reference import C_ROUGH, CORRELATION_CONVENTION, KAPPA, NEZU_INTENSITY
 
 def fluctuations(time, series, detrend: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Mean, fluctuation and linear drift rate of each column of series (m, k), NaN left out.
@@ -200,6 +203,58 @@ def bed_shear_total(profile: pd.DataFrame, depth: float, *, nu: float = 1.0e-6, 
     return {"tau_0": float(tau0), "u_star": float(np.sqrt(tau0 / rho)) if tau0 > 0 else float("nan"),
             "slope": float(slope), "points": int(keep.sum()),
             "parts": {k: float(rho * fits[k][1]) for k in ("resolved", "modelled", "viscous")}, "table": table}
+
+
+# the band of the depth over which the flume literature's outer laws are compared (the wall
+# region below and the surface layer above follow other laws)
+OUTER_BAND = (0.2, 0.8)
+
+
+def _in_band(y, depth: float, band: tuple[float, float]) -> np.ndarray:
+    if not (depth > 0 and 0.0 <= band[0] < band[1] <= 1.0):
+        raise ValueError(f"band = {band!r} is not allowed: must be 0 <= lo < hi <= 1 of the depth {depth!r} > 0")
+    xi = np.asarray(y, dtype=float) / depth
+    eps = 1e-9   # probes placed at the band's edges count, whatever the rounding of y / h
+    return (xi >= band[0] - eps) & (xi <= band[1] + eps)
+
+
+def intensities_against_nezu(profile: pd.DataFrame, depth: float, u_star: float,
+                             band: tuple[float, float] = OUTER_BAND) -> pd.DataFrame:
+    """Each intensity column (u_rms, v_rms, w_rms) of a profile (with ``height`` above the datum)
+    against Nezu's law D exp(-y/h) u* over ``band`` of y/h: one row per component with the mean
+    ratio rms / law, the largest |ratio - 1| ("max_deviation") and the points compared."""
+    if not u_star > 0:
+        raise ValueError(f"u_star = {u_star!r} is not allowed: must be > 0 m/s")
+    keep = _in_band(profile.height, depth, band)
+    rows = []
+    for c in ("u", "v", "w"):
+        col = f"{c}_rms"
+        if col not in profile:
+            continue
+        y = profile.height.to_numpy()[keep]
+        ratio = profile[col].to_numpy()[keep] / (NEZU_INTENSITY[c] * np.exp(-y / depth) * u_star)
+        ratio = ratio[np.isfinite(ratio)]
+        rows.append({"component": c, "mean_ratio": float(np.mean(ratio)) if len(ratio) else float("nan"),
+                     "max_deviation": float(np.max(np.abs(ratio - 1.0))) if len(ratio) else float("nan"),
+                     "points": int(len(ratio))})
+    return pd.DataFrame(rows, columns=["component", "mean_ratio", "max_deviation", "points"])
+
+
+def stress_against_linear(stress: pd.DataFrame, depth: float, u_star: float,
+                          band: tuple[float, float] = OUTER_BAND) -> dict:
+    """The total shear stress of ``bed_shear_total``'s table (per unit density, m2/s2) against
+    u*^2 (1 - y/h) over ``band`` of y/h: the mean ratio, the largest relative deviation
+    |tau / (u*^2 (1 - y/h)) - 1| and the points compared."""
+    if not u_star > 0:
+        raise ValueError(f"u_star = {u_star!r} is not allowed: must be > 0 m/s")
+    keep = _in_band(stress.height, depth, band)
+    y = stress.height.to_numpy()[keep]
+    ratio = stress.total.to_numpy()[keep] / (u_star ** 2 * (1.0 - y / depth))
+    ratio = ratio[np.isfinite(ratio)]
+    if not len(ratio):
+        return {"mean_ratio": float("nan"), "max_deviation": float("nan"), "points": 0}
+    return {"mean_ratio": float(np.mean(ratio)), "max_deviation": float(np.max(np.abs(ratio - 1.0))),
+            "points": int(len(ratio))}
 
 
 def bed_shear_noise(data: ProbeData, datum: float, blocks: int = 4, **kwargs) -> pd.DataFrame:

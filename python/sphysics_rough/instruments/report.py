@@ -162,6 +162,19 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
         out.update(steady=bool(steady), trend_m_s2=out.get("u_drift", float("nan")), window_change=change,
                    verdict=f"{'steady' if steady else 'not steady'} over the averaging window t = {t_from:g}-"
                            f"{t_end:g} s by the probe profile: U changes by {100 * change:+.2f} % across it")
+    # the outer laws over 0.2-0.8 h, scaled with Table 3.1's u* (else the momentum balance's)
+    u_scale = fl.measured_u_star if fl.measured_u_star > 0 else out.get("u_star_total", float("nan"))
+    out["u_star_scale"] = float(u_scale)
+    if u_scale > 0 and tables.get("profile") is not None and len(tables["profile"]):
+        nezu = analysis.intensities_against_nezu(tables["profile"], depth, u_scale)
+        tables["nezu"] = nezu
+        for r in nezu.itertuples():
+            out[f"intensity_{r.component}_ratio"] = r.mean_ratio
+            out[f"intensity_{r.component}_max_deviation"] = r.max_deviation
+    if u_scale > 0 and tables.get("stress") is not None:
+        lin = analysis.stress_against_linear(tables["stress"], depth, u_scale)
+        out.update(stress_ratio=lin["mean_ratio"], stress_max_deviation=lin["max_deviation"],
+                   stress_points=lin["points"])
     out["flags"] = _flags(out, cfg)
     return out, tables
 
@@ -287,6 +300,19 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
          f" (periodic reach {1000 * reach:g} mm" + (f", probe separations up to {mm(rmax)}" if np.isfinite(rmax) else "")
          + ")" + (flagged if l0_flag else "")),
     ]
+    comps = [c for c in ("u", "v", "w") if f"intensity_{c}_ratio" in out]
+    if comps:
+        band = f"{analysis.OUTER_BAND[0]:g}-{analysis.OUTER_BAND[1]:g} h"
+        rows.append((f"intensities against Nezu (1977), {band}",
+                     "D exp(-y/h) u*, D = " + " / ".join(f"{reference.NEZU_INTENSITY[c]:.2f} ({c})" for c in comps),
+                     ", ".join(f"{c} {out[f'intensity_{c}_ratio']:.2g} x (largest deviation "
+                               f"{100 * out[f'intensity_{c}_max_deviation']:.0f} %)" for c in comps)
+                     + f", scaled with u* = {out['u_star_scale']:.4g} m/s"))
+    if "stress_ratio" in out:
+        rows.append((f"total shear stress against rho u*^2 (1 - y/h), {analysis.OUTER_BAND[0]:g}-"
+                     f"{analysis.OUTER_BAND[1]:g} h", "1 (uniform flow)",
+                     f"{out['stress_ratio']:.3g} x on average, largest deviation {100 * out['stress_max_deviation']:.0f} % "
+                     f"({out['stress_points']} probes)" if np.isfinite(out["stress_ratio"]) else "n/a"))
     if "secondary_cells_counted" in out:
         sim = (f"{out['secondary_cells']:.3g} (bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
                f"+-{100 * out['bed_shear_noise']:.0f} %)" if out["secondary_cells_resolved"] else
