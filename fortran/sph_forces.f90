@@ -48,6 +48,9 @@ module sph_forces
     !> SPS in eddy-viscosity form: the pair viscosity is nu0 + nu_t_weight (nu_t,i + nu_t,j);
     !> 0 (stress form: the eddy viscosity acts through the SPS stress) or 1/2 (arithmetic mean)
     real(wp) :: nu_t_weight = 0.0_wp
+    !> the eddy-viscosity form with the quadratic SPS stress (physics.sps_nonlinear > 0): the pair
+    !> loop applies particles_t%sps_nl as a tensor (the stress form has it in sps_tau)
+    logical :: sps_tensor = .false.
     !> the modified SPS: kernel average of the strain rate of the previous evaluation (sph_turbulence)
     logical :: strain_average = .false.
     !> particle shifting sums (sph_shifting), on the first evaluation of a step

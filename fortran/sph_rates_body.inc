@@ -16,6 +16,8 @@ type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
 real(wp), intent(in) :: sps_tau(ndim * ndim, n), nu_t(n)
+! the quadratic SPS stress of the eddy-viscosity form (prm%sps_tensor; zero otherwise)
+real(wp), intent(in) :: sps_nl(ndim * ndim, n)
 real(wp), intent(out) :: acc(ndim, n), drho(n), xsph(ndim, n), visc_rate(n)
 real(wp), intent(inout) :: vel_grad(ndim * ndim, n)
 ! the modified SPS's strain rate (of the previous evaluation) and its kernel average
@@ -39,7 +41,8 @@ real(rk) :: acc_i(ndim), xsph_i(ndim), drho_i, vmax_i
 real(rk) :: r2p, r, q, w, f, kq_t, kq_t3, nu_t_i
 real(rk) :: rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, sgn(ndim)
 ! SPS only (pair_kind >= pair_sps_stress): stress of i in the frame of the image, gradient sums
-real(rk) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim)
+real(rk) :: tau_i(ndim * ndim), grad_i(ndim * ndim), sgn2(ndim * ndim), stress(ndim), nl_i(ndim * ndim)
+logical :: do_nl
 logical :: seam_i, keep
 ! pressure_form = 1 only: sum_j V_j (P_j - P_i) grad W and the correction matrix (per image, then total)
 real(rk) :: pg_i(ndim), kgc_i(ndim * ndim), vol_j
@@ -80,10 +83,11 @@ diff_form = prm%pressure_form == 1
 walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
 do_shift = prm%shift%active
+do_nl = prm%sps_tensor .and. pair_kind >= pair_sps_eddy
 !$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift, walk_seam_rule) private(dr, r2, nu_t_i) &
+!$omp          do_avg, do_shift, walk_seam_rule, sps_nl, do_nl) private(dr, r2, nu_t_i, nl_i) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
@@ -137,6 +141,7 @@ do i = 1, n
         end do
       end do
       if (pair_kind >= pair_sps_stress) tau_i = sps_tau(:, i) * sgn2
+      if (do_nl) nl_i = real(sps_nl(:, i), rk) * sgn2
     end if
     if (kind(i) == kind_fluid) then
       ! @slots-gather-begin (the generator drops this loop where the table says direct_reads)
@@ -261,6 +266,23 @@ do i = 1, n
         do k = 1, m
           t_acc(k, :) = t_acc(k, :) + (n_mass(k) * (real(tensile_r(real(pr_i, wp)), rk) + real(tensile_r(real(n_pr(k), wp)), rk)) &
                         * (t_w(k) * real(prm%inv_w_dp, rk))**4 * t_f(k)) * drl(k, :)
+        end do
+      end if
+      if (do_nl) then
+        ! the quadratic SPS stress (sph_turbulence, physics.sps_nonlinear), a tensor in the
+        ! stress form's pair term: + sum_j m_j (tau_i/rho_i^2 + tau_j/rho_j^2) . grad W
+        do k = 1, m
+          j = jl(k)
+          do a = 1, ndim
+            stress(a) = 0.0_rk
+            do b = 1, ndim
+              stress(a) = stress(a) + (nl_i(a + ndim * (b - 1)) + real(sps_nl(a + ndim * (b - 1), j), rk)) &
+                                      * (t_f(k) * drl(k, b))
+            end do
+          end do
+          do a = 1, ndim
+            t_acc(k, a) = t_acc(k, a) - n_mass(k) * stress(a)
+          end do
         end do
       end if
       if (prm%delta > 0.0_wp) then

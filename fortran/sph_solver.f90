@@ -136,6 +136,7 @@ contains
       s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form, opt%sps_pair_mean == sps_pair_mean_harmonic)
       s%pair%pair_real = merge(sp, wp, opt%pair_precision == pair_precision_single)
       if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
+      s%pair%sps_tensor = opt%viscosity >= visc_sps .and. opt%sps_form == 1 .and. opt%sps_nonlinear > 0.0_wp
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
       call wrap_domain(s)

@@ -13,6 +13,12 @@
 !> particle arrangement then brakes the flow). The stress computed after a force evaluation
 !> is used by the next one (one-stage lag, as upstream SPHysics); the modified SPS takes its
 !> kernel average in the gather pass of that next evaluation (sph_gather), on its positions.
+!> Optionally (physics.sps_nonlinear = c > 0) a quadratic, anisotropic stress joins it:
+!>   tau_nl / rho = -c l^2 (a1 (S S - tr(S S) I / dim) + a2 (S W - W S)),  W = (G - G^T) / 2,
+!> a1 = 2.54, a2 = -2.94 chosen so that in simple shear (nu_t G = u*^2 (1 - y/h)) the normal
+!> stresses differ as Nezu's intensities 2.30 : 1.27 : 1.63 u* exp(-y/h) do at mid-depth
+!> (docs/turbulence.md). A linear eddy viscosity has isotropic normal stresses, and so cannot drive
+!> the secondary currents of the second kind in a straight channel; this term can.
 module sph_turbulence
   use sph_kinds, only: wp, pi
   use sph_options, only: options_t, visc_sps_modified
@@ -22,6 +28,8 @@ module sph_turbulence
   public :: sps_update, sps_strain_magnitude, mixing_length
 
   real(wp), parameter :: kappa = 0.41_wp
+  !> the quadratic stress's coefficients (see the header; docs/turbulence.md for the calibration)
+  real(wp), parameter :: nl_a1 = 2.54_wp, nl_a2 = -2.94_wp
 
 contains
 
@@ -45,22 +53,25 @@ contains
     type(options_t), intent(in) :: opt
     integer :: i, a, b, d, trace_dim
     real(wp) :: s(3, 3), s2, smag, trace, l, l_smag, dl, ci_term, lm
-    logical :: modified
+    real(wp) :: w(3, 3), nl(3, 3), l2
+    logical :: modified, nonlinear
 
     d = p%dim
     dl = opt%sps_dl
     if (dl <= 0.0_wp) dl = opt%dx
     l_smag = opt%sps_cs * dl
     modified = opt%viscosity == visc_sps_modified
+    nonlinear = opt%sps_nonlinear > 0.0_wp
     ! the deviator's trace divisor: dim, or 3 as upstream SPHysics 2D (a 3D form, quirk 9)
     trace_dim = d
     if (opt%sps_trace_dim > 0) trace_dim = opt%sps_trace_dim
-    !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified, trace_dim) &
-    !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm)
+    !$omp parallel do default(none) shared(p, opt, d, dl, l_smag, modified, trace_dim, nonlinear) &
+    !$omp   private(i, a, b, s, s2, smag, trace, l, ci_term, lm, w, nl, l2)
     do i = 1, p%n
       if (p%kind(i) /= kind_fluid) then
         p%sps_tau(:, i) = 0.0_wp
         p%nu_t(i) = 0.0_wp
+        if (nonlinear) p%sps_nl(:, i) = 0.0_wp
         cycle
       end if
       s2 = 0.0_wp
@@ -75,6 +86,7 @@ contains
       smag = sqrt(2.0_wp * s2)
       l = l_smag
       p%nu_t(i) = l * l * smag
+      l2 = l * l
       if (modified) then
         lm = opt%sps_blend * mixing_length(p%pos(d, i), opt%sps_datum, opt%sps_depth, opt%sps_wake)
         ! the roughness layer: eddies of the size of the crest's protrusion mix the fluid between
@@ -85,7 +97,24 @@ contains
         ! a side wall bounds the eddies as the bed does: l_m <= kappa x the distance to it (3D)
         if (d == 3) lm = min(lm, kappa * max(min(p%pos(2, i) - opt%sps_wall_y_lo, opt%sps_wall_y_hi - p%pos(2, i)), &
                                              0.0_wp))
-        if (lm > l_smag) p%nu_t(i) = lm * lm * p%rwork(p%n + i)
+        if (lm > l_smag) then
+          p%nu_t(i) = lm * lm * p%rwork(p%n + i)
+          l2 = lm * lm
+        end if
+      end if
+      if (nonlinear) then
+        ! the quadratic stress (kinematic), from the particle's own gradient and the closure's length
+        do b = 1, d
+          do a = 1, d
+            w(a, b) = 0.5_wp * (p%vel_grad(a + d * (b - 1), i) - p%vel_grad(b + d * (a - 1), i))
+          end do
+        end do
+        nl(1:d, 1:d) = nl_a1 * matmul(s(1:d, 1:d), s(1:d, 1:d)) &
+                       + nl_a2 * (matmul(s(1:d, 1:d), w(1:d, 1:d)) - matmul(w(1:d, 1:d), s(1:d, 1:d)))
+        do b = 1, d
+          nl(b, b) = nl(b, b) - nl_a1 * s2 / real(d, wp)
+        end do
+        nl(1:d, 1:d) = -opt%sps_nonlinear * l2 * nl(1:d, 1:d)
       end if
       ci_term = (2.0_wp / 3.0_wp) * opt%sps_ci * dl * dl * smag * smag
       if (opt%sps_form == 1) then
@@ -95,6 +124,8 @@ contains
         do b = 1, d
           p%sps_tau(b + d * (b - 1), i) = -ci_term / p%rho(i)
         end do
+        ! the anisotropic part in an array of its own: the pair term applies it as a tensor
+        if (nonlinear) p%sps_nl(1:d * d, i) = reshape(nl(1:d, 1:d), [d * d]) / p%rho(i)
         cycle
       end if
       do b = 1, d
@@ -104,6 +135,7 @@ contains
         p%sps_tau(b + d * (b - 1), i) = p%sps_tau(b + d * (b - 1), i) &
           - 2.0_wp * p%nu_t(i) * trace / real(trace_dim, wp) - ci_term
       end do
+      if (nonlinear) p%sps_tau(1:d * d, i) = p%sps_tau(1:d * d, i) + reshape(nl(1:d, 1:d), [d * d])
       ! stored as stress / rho^2 (kinematic stress / rho), the form the pair term uses
       p%sps_tau(1:d * d, i) = p%sps_tau(1:d * d, i) / p%rho(i)
     end do

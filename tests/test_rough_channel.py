@@ -412,3 +412,102 @@ def test_smooth_wall_friction_law_of_the_3d_presets():
         assert cfg.bed.wall_drag_cd == pytest.approx(
             roughness.smooth_wall_drag_coefficient(cfg.flow.measured_u, 0.5 * cfg.geometry.dx), rel=2e-3)
         assert load_case(f"condition{n}").bed.side_walls == "no_slip"  # 2D has no side walls
+
+
+# -- the quadratic (anisotropic) SPS stress, physics.sps_nonlinear ---------------------------------
+NL_A1, NL_A2 = 2.54, -2.94   # docs/turbulence.md: simple shear with Nezu's intensity ratios
+
+
+def _quadratic_stress(grad, dim, length2, c):
+    """The oracle: -c l^2 (a1 (S S - tr(S S) I / dim) + a2 (S W - W S)) per particle, from the
+    velocity gradient (dim*dim, k; d u_a / d x_b, a fastest); returned as (dim, dim, k)."""
+    g = grad.reshape(dim, dim, -1, order="F")           # g[a, b, k]
+    s = 0.5 * (g + g.transpose(1, 0, 2))
+    w = 0.5 * (g - g.transpose(1, 0, 2))
+    ss = np.einsum("ack,cbk->abk", s, s)
+    t1 = ss - np.einsum("aak->k", ss)[None, None, :] * np.eye(dim)[:, :, None] / dim
+    t2 = np.einsum("ack,cbk->abk", s, w) - np.einsum("ack,cbk->abk", w, s)
+    return -c * length2[None, None, :] * (NL_A1 * t1 + NL_A2 * t2)
+
+
+def test_quadratic_stress_calibration_gives_nezus_intensity_ratios():
+    """In simple shear du/dz = G with nu_t G = u*^2 (1 - xi), the quadratic stress's normal
+    stresses differ as Nezu's intensities (2.30 : 1.63 : 1.27 u* exp(-xi)) do, taking
+    exp(-2 xi) / (1 - xi) = 0.8 (its value over 0.1 <= xi <= 0.5 lies in 0.74-0.91)."""
+    G, l2 = 3.0, 1e-4                                   # nu_t = l^2 G
+    grad = np.zeros((9, 1))
+    grad[0 + 3 * 2] = G                                 # a = x, b = z
+    uu = -_quadratic_stress(grad, 3, np.array([l2]), 1.0)[:, :, 0]   # <u_a u_b>, anisotropic part
+    nu_t_g = l2 * G * G
+    assert abs(uu[0, 2]) < 1e-15 and abs(uu[0, 1]) < 1e-15   # no shear stress of its own
+    assert (uu[0, 0] - uu[2, 2]) / nu_t_g == pytest.approx(0.8 * (2.30 ** 2 - 1.27 ** 2), rel=0.01)
+    assert (uu[1, 1] - uu[2, 2]) / nu_t_g == pytest.approx(0.8 * (1.63 ** 2 - 1.27 ** 2), rel=0.01)
+
+
+@pytest.mark.parametrize("viscosity", ["sps", "sps_modified"])
+@pytest.mark.parametrize("form", ["stress", "eddy_viscosity"])
+def test_quadratic_sps_stress_follows_the_velocity_gradient(viscosity, form):
+    """The core's quadratic stress is the oracle's from its own velocity gradient and closure
+    length; in the eddy-viscosity form it lives in sps_nl, in the stress form in sps_tau."""
+    gamma, c = 2.0, 1.5
+    base = shear_case(3, viscosity, sps_form=form)
+    depth, dx = base.geometry.fill_depth, base.geometry.dx
+    taus = {}
+    for coef in (0.0, c):
+        sim, z, interior = _imposed_linear_shear(base.with_overrides({"physics.sps_nonlinear": coef}), gamma)
+        order = np.argsort(sim.view("id"))
+        taus[coef] = (sim.view("sps_tau")[:, order].copy(), sim.view("sps_nl")[:, order].copy())
+    grad = sim.view("vel_grad")[:, order][:, interior[order]]
+    zi = z[order][interior[order]]
+    rho = sim.view("rho")[order][interior[order]]
+    l_smag = base.physics.sps_cs * dx
+    length = np.full(len(zi), l_smag) if viscosity == "sps" else np.maximum(_nezu_rodi(zi, depth), l_smag)
+    want = _quadratic_stress(grad, 3, length ** 2, c).reshape(9, -1, order="F") / rho
+    if form == "eddy_viscosity":
+        got = taus[c][1][:, interior[order]]
+        # the isotropic part stays where it was (up to the one step the quadratic stress has acted)
+        assert np.all(taus[0.0][1] == 0.0) and np.allclose(taus[c][0], taus[0.0][0], rtol=1e-6, atol=0)
+    else:
+        got = taus[c][0][:, interior[order]] - taus[0.0][0][:, interior[order]]
+        assert np.all(taus[c][1] == 0.0)
+    # (1e-6: the stress was taken before the step's last drift, the positions and densities here after it)
+    assert np.max(np.abs(got - want)) < 1e-6 * np.max(np.abs(want))
+    assert np.max(np.abs(want)) > 0
+
+
+@pytest.mark.parametrize("form", ["stress", "eddy_viscosity"])
+def test_quadratic_sps_stress_divergence_in_a_parabolic_shear(form):
+    """u = A (z - h/2)^2: in simple shear the quadratic stress is diagonal and varies with z,
+    so it adds a_z = d tau_zz / dz = -c (a1 / 12 + a2 / 2) d(l^2 G^2)/dz with G = 2 A (z - h/2)
+    and l the Nezu-Rodi length, and nothing along x; both momentum forms apply it alike."""
+    A, c = 100.0, 1.0
+    deltas = {}
+    for coef in (0.0, c):
+        cfg = shear_case(3, "sps_modified", sps_form=form, sps_nonlinear=coef)
+        sim = sr.Simulation(cfg)
+        depth = cfg.geometry.fill_depth
+        fluid = sim.view("kind") == 0
+        sim.view("vel")[0, fluid] = A * (sim.view("pos")[-1, fluid] - 0.5 * depth) ** 2
+        for _ in range(3):   # gradient, then the stress from it, then the evaluation that uses it
+            sim.evaluate_rates()
+        order = np.argsort(sim.view("id"))
+        deltas[coef] = sim.view("acc")[:, order].copy()
+    z = sim.view("pos")[-1, order]
+    interior = (sim.view("kind")[order] == 0) & (z > 3 * cfg.h) & (z < depth - 3 * cfg.h)
+    da = deltas[c] - deltas[0.0]
+    zi = z[interior]
+
+    def l2g2(zz):
+        return _nezu_rodi(zz, depth) ** 2 * (2 * A * (zz - 0.5 * depth)) ** 2
+
+    eps = 1e-6
+    want = -c * (NL_A1 / 12 + NL_A2 / 2) * (l2g2(zi + eps) - l2g2(zi - eps)) / (2 * eps)
+    scale = np.max(np.abs(want))
+    assert scale > 1e-3
+    assert np.max(np.abs(da[2, interior] - want)) < 0.08 * scale
+    assert np.max(np.abs(da[0, interior])) < 0.02 * scale and np.max(np.abs(da[1, interior])) < 0.02 * scale
+
+
+def test_quadratic_sps_stress_needs_an_sps_closure():
+    with pytest.raises(sr.ConfigError, match="physics.sps_nonlinear"):
+        shear_case(3, "laminar", sps_nonlinear=1.0).validate()

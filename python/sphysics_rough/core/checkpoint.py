@@ -92,8 +92,9 @@ PARTICLE_ARRAYS = ("pos", "vel", "rho", "mass", "press", "sound", "p_over_rho2",
                    "drho", "xsph", "vel_visc", "vel_grad", "sps_tau", "nu_t", "visc_rate", "pos_start",
                    "vel_start", "rho_start", "shift")
 #: Arrays added since the format was fixed: written, read where the file has them (an older
-#: checkpoint restores without them: the drag of the budget is then NaN until the next step).
-OPTIONAL_ARRAYS = ("drag_acc",)
+#: checkpoint restores without them: the drag of the budget is then NaN until the next step; the
+#: quadratic SPS stress, off in every earlier run, stays zero).
+OPTIONAL_ARRAYS = ("drag_acc", "sps_nl")
 
 
 class RunInterrupted(Exception):

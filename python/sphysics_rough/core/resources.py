@@ -24,7 +24,7 @@ USABLE_SHARE = 0.8
 def particle_bytes(dim: int) -> int:
     """Bytes per particle in the core and its Python copies."""
     doubles = (7 * dim            # pos, vel, acc, xsph, vel_visc, pos_start, vel_start
-               + 3 * dim * dim    # vel_grad, sps_tau, rwork
+               + 4 * dim * dim    # vel_grad, sps_tau, sps_nl, rwork
                + 2 * dim + 1      # shift
                + 9                # rho, mass, press, sound, p_over_rho2, drho, visc_rate, rho_start, nu_t
                + dim)             # neighbour-list build positions
