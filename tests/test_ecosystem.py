@@ -354,3 +354,28 @@ def test_one_console_command_dispatches_to_each_job(capsys):
     # a case name alone is `run CASE`: the case runner's --list
     assert command.main(["--list"]) == 0 and "condition8" in capsys.readouterr().out
     assert command.main(["run", "--list"]) == 0 and "condition8" in capsys.readouterr().out
+
+
+def test_bed_shear_across_width_from_the_modelled_stress():
+    """rho (nu_t + nu) dU/dz at 12 mm from bins of u and nu_t: exact for u linear in the height,
+    the lateral undulation of dU/dz carried through, the batches' scatter as the uncertainty."""
+    rng = np.random.default_rng(3)
+    rows = []
+    for b in range(6):
+        for y in np.arange(0.005, 0.23, 0.01):
+            slope = 10.0 * (1 + 0.2 * np.cos(2 * np.pi * y / 0.115))     # dU/dz [1/s], 2 wavelengths
+            for z in np.arange(0.005, 0.1, 0.01):
+                rows.append({"batch": b, "y": y, "height": z, "u": 0.1 + slope * z + 1e-4 * rng.standard_normal(),
+                             "v": 0.0, "w": 0.0, "nu_t": 2e-4 + 1e-3 * z, "samples": 40})
+    cs = pd.DataFrame(rows)
+    tau = analysis.bed_shear_across_width(cs, height=0.012, nu=1e-6, rho=1000.0)
+    y = tau.y.to_numpy()
+    want = 1000.0 * (1e-6 + 2e-4 + 1e-3 * 0.012) * 10.0 * (1 + 0.2 * np.cos(2 * np.pi * y / 0.115))
+    assert len(tau) == 23 and np.allclose(tau.tau_b, want, rtol=0.01)
+    assert np.all(tau.tau_b_se > 0) and np.all(tau.tau_b_se < 0.01 * want)
+    cells = analysis.secondary_cells(tau.y, tau.tau_b, 0.459)
+    assert cells["crossings"] == 4          # two wavelengths over the span
+    with pytest.raises(ValueError, match="nu_t"):
+        analysis.bed_shear_across_width(cs.drop(columns="nu_t"))
+    with pytest.raises(ValueError, match="both sides"):
+        analysis.bed_shear_across_width(cs, height=0.2)

@@ -23,6 +23,9 @@ fluctuations are the resolved ones (the SPS part of the stress is not in them).
   W(r) = exp(-r^2 / (2 sigma^2)) cos(2 pi r / L0) (Horoshenkov et al. 2013).
 - secondary_cells: number of secondary-flow cells across the width from the lateral undulation of
   the bed shear stress.
+- bed_shear_across_width: the modelled + viscous bed shear stress rho (nu_t + nu) dU/dz across the
+  width from a cross-section table, with its batch uncertainty (the stress that a 3D run at a
+  coarse resolution carries, where the resolved -<u'w'> is about zero).
 - secondary_flow: the secondary currents of the cross-section (lateral and vertical mean
   velocity), their cells counted from the sign changes of the mid-depth vertical velocity across
   the width, where it stands out of its sampling uncertainty.
@@ -408,6 +411,37 @@ def secondary_cells(y_lateral, tau, width: float) -> dict:
     return {"cells": float(cells), "crossings": crossings, "span": span,
             "wavelength": 2.0 * span / crossings if crossings else float("inf"),
             "amplitude_rel": float(0.5 * (t.max() - t.min()) / abs(t.mean())) if t.mean() != 0 else float("nan")}
+
+
+def bed_shear_across_width(cs: pd.DataFrame, height: float = 0.012, nu: float = 1.0e-6,
+                           rho: float = 1000.0) -> pd.DataFrame:
+    """The modelled + viscous bed shear stress rho (nu_t + nu) dU/dz at ``height`` above the datum
+    for every lateral bin of a cross-section table (uniform_flow.cross_section_flow, with nu_t):
+    dU/dz and nu_t linearly interpolated between the two bins whose centres bracket the height, in
+    each batch. Columns: y, tau_b (the batch mean) and tau_b_se (its standard error over the
+    batches). The resolved part -rho <u'w'> is the probes' (bed_shear_reynolds)."""
+    need = {"batch", "y", "height", "u", "nu_t"}
+    if not need <= set(cs.columns):
+        raise ValueError(f"bed_shear_across_width needs the columns {sorted(need)}, got {sorted(cs.columns)}")
+    rows = []
+    for (y, b), col in cs.groupby(["y", "batch"]):
+        col = col.sort_values("height")
+        z, u, nut = (col[k].to_numpy(dtype=float) for k in ("height", "u", "nu_t"))
+        below = np.nonzero(z <= height)[0]
+        above = np.nonzero(z > height)[0]
+        if not len(below) or not len(above):
+            continue
+        k0, k1 = below[-1], above[0]
+        dudz = (u[k1] - u[k0]) / (z[k1] - z[k0])
+        a = (height - z[k0]) / (z[k1] - z[k0])
+        rows.append({"y": float(y), "batch": b, "tau": rho * (nu + (1 - a) * nut[k0] + a * nut[k1]) * dudz})
+    if not rows:
+        raise ValueError(f"bed_shear_across_width: no lateral bin has bins on both sides of height = {height!r} m")
+    per = pd.DataFrame(rows).pivot(index="y", columns="batch", values="tau").dropna()
+    nb = per.shape[1]
+    return pd.DataFrame({"y": per.index.to_numpy(dtype=float), "tau_b": per.mean(axis=1).to_numpy(),
+                         "tau_b_se": (per.std(axis=1, ddof=1) / np.sqrt(nb)).to_numpy() if nb > 1
+                         else np.full(len(per), np.nan)})
 
 
 def secondary_flow(cs: pd.DataFrame, depth: float, width: float, span: float | None = None,

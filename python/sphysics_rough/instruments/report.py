@@ -219,10 +219,23 @@ def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict,
         return {"secondary_flow_note": str(exc)}
     tables["secondary"] = sec
     half = cfg.geometry.symmetry_y
-    return {"secondary_cells_velocity": sec["cells_full_width"], "secondary_cells_velocity_resolved": sec["resolved"],
-            "secondary_sign_changes": sec["sign_changes"], "secondary_span": sec["span"],
-            "secondary_half_width": bool(half), "secondary_max_rel": sec["secondary_max_rel"],
-            "secondary_batches": sec["batches"]}
+    out = {"secondary_cells_velocity": sec["cells_full_width"], "secondary_cells_velocity_resolved": sec["resolved"],
+           "secondary_sign_changes": sec["sign_changes"], "secondary_span": sec["span"],
+           "secondary_half_width": bool(half), "secondary_max_rel": sec["secondary_max_rel"],
+           "secondary_batches": sec["batches"]}
+    # the modelled bed shear across the width (bins of one dx over the height for dU/dz at 12 mm)
+    if "nu_t" in cs:
+        try:
+            fine = uniform_flow.cross_section_flow(run_dir, cfg, t_from, t_to=t_to, cell=cfg.geometry.dx)
+            tau = analysis.bed_shear_across_width(fine, height=0.012, nu=cfg.physics.nu0, rho=cfg.physics.rho0)
+        except ValueError as exc:
+            out["modelled_bed_shear_note"] = str(exc)
+            return out
+        tables["bed_shear_modelled"] = tau
+        cells = _secondary_cells(tau[["y", "tau_b"]], tau[["tau_b_se"]], cfg)
+        out.update({f"modelled_{k}": v for k, v in cells.items()})
+        out["modelled_tau_b_mean"] = float(tau.tau_b.mean())
+    return out
 
 
 def _flags(out: dict, cfg: CaseConfig) -> list[str]:
@@ -327,6 +340,13 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
                "no cells resolved (the mid-depth vertical velocity nowhere differs from zero at 99 % over "
                f"{out['secondary_batches']} batches)")
         rows.append(("secondary cells, from the cross-section's v, w", str(m["cells"] or "n/a"), sim))
+        if "modelled_secondary_cells_counted" in out:
+            sim = (f"{out['modelled_secondary_cells']:.3g}" if out["modelled_secondary_cells_resolved"] else
+                   "not resolved") + (f" (mean {out['modelled_tau_b_mean']:.3g} Pa, undulation +-"
+                                      f"{100 * out['modelled_bed_shear_undulation']:.0f} %, noise +-"
+                                      f"{100 * out['modelled_bed_shear_noise']:.0f} %)")
+            rows.append(("secondary cells, from the modelled bed shear rho (nu_t + nu) dU/dz at 12 mm across the width",
+                         str(m["cells"] or "n/a"), sim))
         rows.append(("largest secondary velocity |(v, w)| / largest u", "a few % (Nezu & Nakagawa 1993, open channels)",
                      f"{100 * out['secondary_max_rel']:.2g} %"))
     lines = [f"# Instrument report: {out['case']}", "",
@@ -360,7 +380,7 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
         lines += [f"| {r['kind']} | {r['probe']} | {r['position']} | {r['value']} | {r['mean']:.5g} | {r['std']:.3g} "
                   f"| {r['units']} | {r['samples']} |" for r in out["probe_means"]]
         lines.append("")
-    for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note"):
+    for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note", "modelled_bed_shear_note"):
         if k in out:
             lines.append(f"- Note: {out[k]}")
     for flag in out["flags"]:
@@ -482,8 +502,16 @@ def plot_bed_shear(out: dict, tables: dict, path: Path) -> list[Path]:
     if len(noise) == len(bed):
         ax.errorbar(bed.y / cfg.geometry.fill_depth, bed.tau_b / tau0, yerr=2 * noise.tau_b_se / tau0, fmt="none",
                     ecolor="C0", alpha=0.5, label="+-2 standard errors (batch means)")
+    mod = tables.get("bed_shear_modelled")
+    if mod is not None and len(mod):
+        ax.errorbar(mod.y / cfg.geometry.fill_depth, mod.tau_b / tau0, yerr=2 * mod.tau_b_se / tau0, fmt="s-",
+                    color="C1", ms=4, capsize=2, label="rho (nu_t + nu) dU/dz at 12 mm (snapshots), +-2 s.e.")
+        ax.legend(fontsize=8)
     counted = (f"{out['secondary_cells']:.3g} secondary cells across the width" if out.get("secondary_cells_resolved")
                else "secondary cells not resolved (undulation within the noise)")
+    if "modelled_secondary_cells_resolved" in out:
+        counted += (f"; modelled: {out['modelled_secondary_cells']:.3g}" if out["modelled_secondary_cells_resolved"]
+                    else "; modelled: not resolved")
     ax.set_title(f"{cfg.name}: lateral bed shear stress; {counted} (measured "
                  f"{MEASURED_CELLS.get(fl.condition, 'n/a')})", fontsize=9)
     fig.tight_layout()

@@ -152,7 +152,8 @@ def cross_section_flow(run_dir, cfg: CaseConfig, t_from: float, batches: int = 8
     squares of ``cell`` (default 2 dx) across the width (y) and over the height, averaged along
     the reach and over the snapshots from ``t_from`` on (to ``t_to``), split into ``batches`` consecutive groups
     of snapshots (batch means, for the sampling uncertainty). Columns: batch, y (bin centre,
-    lateral), height (bin centre above the datum), u, v, w (means) and samples."""
+    lateral), height (bin centre above the datum), u, v, w (means), nu_t (the mean SPS eddy
+    viscosity, where the snapshots hold it) and samples."""
     if cfg.dim != 3:
         raise ValueError(f"cross_section_flow needs a 3D run (dim = 3), got dim = {cfg.dim}")
     snaps = io.list_snapshots(run_dir)
@@ -167,17 +168,21 @@ def cross_section_flow(run_dir, cfg: CaseConfig, t_from: float, batches: int = 8
     for b, row in zip(group, snaps.itertuples()):
         f = io.read_snapshot(row.path)
         f = f[(f.kind == 0) & (f.z > cfg.datum)]
-        parts.append(pd.DataFrame({"batch": b, "iy": np.floor(f.y / cell).astype(int),
-                                   "iz": np.floor((f.z - cfg.datum) / cell).astype(int),
-                                   "u": f.u, "v": f.v, "w": f.w}))
+        part = pd.DataFrame({"batch": b, "iy": np.floor(f.y / cell).astype(int),
+                             "iz": np.floor((f.z - cfg.datum) / cell).astype(int),
+                             "u": f.u, "v": f.v, "w": f.w})
+        if "nu_t" in f:
+            part["nu_t"] = f.nu_t.to_numpy()
+        parts.append(part)
     allp = pd.concat(parts, ignore_index=True)
     grouped = allp.groupby(["batch", "iy", "iz"])
-    out = grouped[["u", "v", "w"]].mean()
+    fields = ["u", "v", "w"] + (["nu_t"] if "nu_t" in allp else [])
+    out = grouped[fields].mean()
     out["samples"] = grouped.size()
     out = out.reset_index()
     out["y"] = (out.pop("iy") + 0.5) * cell
     out["height"] = (out.pop("iz") + 0.5) * cell
-    return out[["batch", "y", "height", "u", "v", "w", "samples"]]
+    return out[["batch", "y", "height"] + fields + ["samples"]]
 
 
 def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
