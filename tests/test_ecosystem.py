@@ -379,3 +379,25 @@ def test_bed_shear_across_width_from_the_modelled_stress():
         analysis.bed_shear_across_width(cs.drop(columns="nu_t"))
     with pytest.raises(ValueError, match="both sides"):
         analysis.bed_shear_across_width(cs, height=0.2)
+
+
+def test_bed_shear_cells_count_only_an_undulation_above_its_noise():
+    y = np.arange(0.005, 0.23, 0.01)
+    se = np.full(len(y), 0.01)
+
+    def profile(t):
+        return pd.DataFrame({"y": y, "tau_b": t, "tau_b_se": se})
+
+    rng = np.random.default_rng(7)
+    for _ in range(5):   # noise of the size of its own standard error: no cells
+        res = analysis.bed_shear_cells(profile(2.0 + 0.01 * rng.standard_normal(len(y))), 0.459, 0.23, batches=8)
+        assert not res["resolved"] and math.isnan(res["cells_full_width"])
+    # two wavelengths over the half width, 10 % against 0.5 % noise: 4 changes, 4 x 0.459 / 0.23 cells
+    wave = 2.0 * (1 + 0.1 * np.cos(2 * np.pi * y / 0.115))
+    res = analysis.bed_shear_cells(profile(wave), 0.459, 0.23, batches=8)
+    assert res["resolved"] and res["sign_changes"] == 4
+    assert res["cells_full_width"] == pytest.approx(4 * 0.459 / 0.23)
+    # the side wall's layer is not a cell: a low first bin alone counts once without the exclusion
+    wall = np.where(y < 0.01, 0.5, 2.0) + 0.01 * rng.standard_normal(len(y))
+    assert analysis.bed_shear_cells(profile(wall), 0.459, 0.23, batches=8, min_run=1)["sign_changes"] >= 1
+    assert not analysis.bed_shear_cells(profile(wall), 0.459, 0.23, batches=8, wall_layer=0.02)["resolved"]

@@ -439,9 +439,58 @@ def bed_shear_across_width(cs: pd.DataFrame, height: float = 0.012, nu: float = 
         raise ValueError(f"bed_shear_across_width: no lateral bin has bins on both sides of height = {height!r} m")
     per = pd.DataFrame(rows).pivot(index="y", columns="batch", values="tau").dropna()
     nb = per.shape[1]
-    return pd.DataFrame({"y": per.index.to_numpy(dtype=float), "tau_b": per.mean(axis=1).to_numpy(),
-                         "tau_b_se": (per.std(axis=1, ddof=1) / np.sqrt(nb)).to_numpy() if nb > 1
-                         else np.full(len(per), np.nan)})
+    out = pd.DataFrame({"y": per.index.to_numpy(dtype=float), "tau_b": per.mean(axis=1).to_numpy(),
+                        "tau_b_se": (per.std(axis=1, ddof=1) / np.sqrt(nb)).to_numpy() if nb > 1
+                        else np.full(len(per), np.nan)})
+    out.attrs["batches"] = nb
+    return out
+
+
+def significant_sign_changes(value, se, batches: int, confidence: float = 0.99,
+                             min_run: int = 2) -> tuple[np.ndarray, list, int]:
+    """Sign changes of a lateral profile (ordered values with standard errors from ``batches``
+    batch means) counted only where it stands out of its noise: a bin is significant where
+    |value| exceeds the Student-t interval at ``confidence``; runs of at least ``min_run`` adjacent
+    significant bins of one sign count (the bin is the smoothing scale), and the changes are those
+    between consecutive runs. Returns the significance per bin, the runs' signs and the changes."""
+    value = np.asarray(value, dtype=float)
+    crit = float(stats.t.ppf(0.5 + 0.5 * confidence, batches - 1))
+    sig = np.abs(value) > crit * np.asarray(se, dtype=float)
+    signs = []
+    k = 0
+    while k < len(value):
+        if not sig[k]:
+            k += 1
+            continue
+        s0, j = np.sign(value[k]), k
+        while j < len(value) and sig[j] and np.sign(value[j]) == s0:
+            j += 1
+        if j - k >= min_run:
+            signs.append(s0)
+        k = j
+    changes = int(np.count_nonzero(np.diff(signs))) if len(signs) > 1 else 0
+    return sig, signs, changes
+
+
+def bed_shear_cells(tau: pd.DataFrame, width: float, span: float, batches: int, wall_layer: float = 0.0,
+                    confidence: float = 0.99, min_run: int = 2) -> dict:
+    """Secondary cells from a lateral bed-shear profile with batch uncertainties (columns y, tau_b,
+    tau_b_se, e.g. bed_shear_across_width): the deviation from its mean across the width, beyond
+    ``wall_layer`` from the side wall (the wall's own boundary layer is not a cell), counted with
+    significant_sign_changes; a noise-only profile reports no cells ("resolved": False). n changes
+    over ``span`` make n width / span cells across the full width (secondary_cells' convention)."""
+    keep = tau.y.to_numpy() >= wall_layer
+    y = tau.y.to_numpy()[keep]
+    if len(y) < 3:
+        raise ValueError(f"bed_shear_cells needs at least 3 lateral bins beyond wall_layer = {wall_layer!r} m, got {len(y)}")
+    t = tau.tau_b.to_numpy()[keep]
+    dev = t - t.mean()
+    sig, signs, changes = significant_sign_changes(dev, tau.tau_b_se.to_numpy()[keep], batches, confidence, min_run)
+    mean = abs(float(t.mean())) or float("nan")
+    return {"resolved": bool(signs), "sign_changes": changes,
+            "cells_full_width": changes * width / span if signs else float("nan"),
+            "undulation": float(np.std(t)) / mean, "noise": float(np.mean(tau.tau_b_se.to_numpy()[keep])) / mean,
+            "mean": float(t.mean()), "profile": pd.DataFrame({"y": y, "deviation": dev, "significant": sig})}
 
 
 def secondary_flow(cs: pd.DataFrame, depth: float, width: float, span: float | None = None,
@@ -480,22 +529,7 @@ def secondary_flow(cs: pd.DataFrame, depth: float, width: float, span: float | N
     y = per_batch.index.to_numpy(dtype=float)
     w = per_batch.mean(axis=1).to_numpy()
     se = per_batch.std(axis=1, ddof=1).to_numpy() / np.sqrt(per_batch.shape[1])
-    crit = float(stats.t.ppf(0.5 + 0.5 * confidence, per_batch.shape[1] - 1))
-    sig = np.abs(w) > crit * se
-    # runs of adjacent significant bins of one sign; short runs do not count
-    signs = []
-    k = 0
-    while k < len(y):
-        if not sig[k]:
-            k += 1
-            continue
-        s0, j = np.sign(w[k]), k
-        while j < len(y) and sig[j] and np.sign(w[j]) == s0:
-            j += 1
-        if j - k >= min_run:
-            signs.append(s0)
-        k = j
-    changes = int(np.count_nonzero(np.diff(signs))) if len(signs) > 1 else 0
+    sig, signs, changes = significant_sign_changes(w, se, per_batch.shape[1], confidence, min_run)
     if span is None:
         span = float(y[-1] - y[0] + (y[1] - y[0]))      # the bins cover the measured span
     umax = float(mean.u.max())

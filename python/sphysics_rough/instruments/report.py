@@ -166,7 +166,17 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
     u_scale = fl.measured_u_star if fl.measured_u_star > 0 else out.get("u_star_total", float("nan"))
     out["u_star_scale"] = float(u_scale)
     if u_scale > 0 and tables.get("profile") is not None and len(tables["profile"]):
-        nezu = analysis.intensities_against_nezu(tables["profile"], depth, u_scale)
+        prof = tables["profile"]
+        if cfg.dim == 3 and cfg.geometry.symmetry_y and "y" in prof and "v_rms" in prof:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                plane = half_width(cfg)
+            if float(np.max(np.abs(prof.y - plane))) < cfg.h:
+                # the lateral velocity of the mirror is zero on the symmetry plane: no v intensity there
+                prof = prof.drop(columns="v_rms")
+                out["intensity_v_note"] = (f"v_rms is not compared: the profile lies on the symmetry plane "
+                                           f"(y = {plane:g} m), where the mirror holds v at zero")
+        nezu = analysis.intensities_against_nezu(prof, depth, u_scale)
         tables["nezu"] = nezu
         for r in nezu.itertuples():
             out[f"intensity_{r.component}_ratio"] = r.mean_ratio
@@ -232,9 +242,11 @@ def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict,
             out["modelled_bed_shear_note"] = str(exc)
             return out
         tables["bed_shear_modelled"] = tau
-        cells = _secondary_cells(tau[["y", "tau_b"]], tau[["tau_b_se"]], cfg)
-        out.update({f"modelled_{k}": v for k, v in cells.items()})
-        out["modelled_tau_b_mean"] = float(tau.tau_b.mean())
+        # the first two rows of bins from the side wall hold the wall's own layer, not a cell
+        cells = analysis.bed_shear_cells(tau, g.width, span, tau.attrs["batches"], wall_layer=2.0 * g.dx)
+        out.update(modelled_secondary_cells=cells["cells_full_width"], modelled_secondary_cells_resolved=cells["resolved"],
+                   modelled_secondary_sign_changes=cells["sign_changes"], modelled_bed_shear_undulation=cells["undulation"],
+                   modelled_bed_shear_noise=cells["noise"], modelled_tau_b_mean=cells["mean"])
     return out
 
 
@@ -340,11 +352,11 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
                "no cells resolved (the mid-depth vertical velocity nowhere differs from zero at 99 % over "
                f"{out['secondary_batches']} batches)")
         rows.append(("secondary cells, from the cross-section's v, w", str(m["cells"] or "n/a"), sim))
-        if "modelled_secondary_cells_counted" in out:
-            sim = (f"{out['modelled_secondary_cells']:.3g}" if out["modelled_secondary_cells_resolved"] else
-                   "not resolved") + (f" (mean {out['modelled_tau_b_mean']:.3g} Pa, undulation +-"
-                                      f"{100 * out['modelled_bed_shear_undulation']:.0f} %, noise +-"
-                                      f"{100 * out['modelled_bed_shear_noise']:.0f} %)")
+        if "modelled_secondary_cells_resolved" in out:
+            sim = (f"{out['modelled_secondary_cells']:.3g} ({out['modelled_secondary_sign_changes']} significant sign "
+                   f"changes" if out["modelled_secondary_cells_resolved"] else "no cells resolved (") + (
+                f"; mean {out['modelled_tau_b_mean']:.3g} Pa, undulation +-{100 * out['modelled_bed_shear_undulation']:.0f} "
+                f"%, noise +-{100 * out['modelled_bed_shear_noise']:.0f} %; 2 dx from the wall left out)")
             rows.append(("secondary cells, from the modelled bed shear rho (nu_t + nu) dU/dz at 12 mm across the width",
                          str(m["cells"] or "n/a"), sim))
         rows.append(("largest secondary velocity |(v, w)| / largest u", "a few % (Nezu & Nakagawa 1993, open channels)",
@@ -380,7 +392,8 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
         lines += [f"| {r['kind']} | {r['probe']} | {r['position']} | {r['value']} | {r['mean']:.5g} | {r['std']:.3g} "
                   f"| {r['units']} | {r['samples']} |" for r in out["probe_means"]]
         lines.append("")
-    for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note", "modelled_bed_shear_note"):
+    for k in ("log_fit_note", "total_stress_note", "correlation_note", "secondary_flow_note", "modelled_bed_shear_note",
+              "intensity_v_note"):
         if k in out:
             lines.append(f"- Note: {out[k]}")
     for flag in out["flags"]:
