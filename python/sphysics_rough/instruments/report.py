@@ -431,7 +431,8 @@ def plot_profile(out: dict, tables: dict, path: Path) -> list[Path]:
             a1.axvline(fl.measured_u, color="0.5", ls="--", label=f"measured U = {fl.measured_u:g} m/s")
         a1.set_yscale("log")
         eta = prof.height / depth
-        names = [c for c in ("u", "v", "w") if f"{c}_rms" in prof]
+        # (no v on the symmetry plane, where the mirror holds it at zero: see analyse)
+        names = [c for c in ("u", "v", "w") if f"{c}_rms" in prof and not (c == "v" and "intensity_v_note" in out)]
         for k, c in enumerate(names):
             a2.plot(prof[f"{c}_rms"] / u_star, eta, "o", color=f"C{k}", ms=4, label=f"{c}_rms / u*")
             xi = np.linspace(0, 1, 50)
