@@ -10,14 +10,17 @@ SCRIPT = r"""
 import sys, numpy as np, sphysics_rough as sr
 from sphysics_rough.case import load_case
 out = {}
-for name, until, over in (("dambreak", 0.04, {}), ("poiseuille", 0.5, {}), ("still_water", 0.05, {}),
-                          ("dambreak3d", 0.03, {}), ("poiseuille3d", 0.3, {}),
-                          ("condition8", 0.1, {"physics.shifting": 2.0, "physics.density_diffusion": 0.1}),
-                          ("dambreak3d", 0.03, {"physics.pair_precision": "single"})):
-    cfg = load_case(name, quick=True, overrides=over)
+for name, until, over, tag in (("dambreak", 0.04, {}, "dambreak"), ("poiseuille", 0.5, {}, "poiseuille"),
+                               ("still_water", 0.05, {}, "still_water"), ("dambreak3d", 0.03, {}, "dambreak3d"),
+                               ("poiseuille3d", 0.3, {}, "poiseuille3d"),
+                               ("condition8", 0.1, {"physics.shifting": 2.0, "physics.density_diffusion": 0.1},
+                                "condition8"),
+                               ("dambreak3d", 0.03, {"physics.pair_precision": "single"}, "dambreak3d_single"),
+                               # the quadratic SPS stress in 3D, with the symmetry plane's mirror images
+                               ("condition8", 0.01, {"physics.sps_nonlinear": 1.0}, "condition8_3d_nl")):
+    cfg = load_case(name, quick=True, overrides=over, dim=3 if tag.endswith("3d_nl") else None)
     sim = sr.Simulation(cfg)
     sim.run(until=until, output_every=until, progress=False)
-    tag = name + "_single" * (over.get("physics.pair_precision") == "single")
     for k, v in sim.state().items():
         out[f"{tag}_{k}"] = v
     out[f"{tag}_step"] = np.array([sim.step])
