@@ -401,3 +401,13 @@ def test_bed_shear_cells_count_only_an_undulation_above_its_noise():
     wall = np.where(y < 0.01, 0.5, 2.0) + 0.01 * rng.standard_normal(len(y))
     assert analysis.bed_shear_cells(profile(wall), 0.459, 0.23, batches=8, min_run=1)["sign_changes"] >= 1
     assert not analysis.bed_shear_cells(profile(wall), 0.459, 0.23, batches=8, wall_layer=0.02)["resolved"]
+
+
+def test_secondary_flow_ignores_a_bin_that_stray_particles_visit():
+    cs = _cross_section(lambda y: 0.01 * np.cos(2 * np.pi * y / 0.22))
+    base = analysis.secondary_flow(cs, 0.09, 0.459, span=0.22)
+    stray = pd.DataFrame([{"batch": b, "y": -0.01, "height": 0.085, "u": 0.3, "v": 0.2, "w": 0.2, "samples": 1}
+                          for b in range(8)])
+    res = analysis.secondary_flow(pd.concat([cs, stray], ignore_index=True), 0.09, 0.459, span=0.22)
+    assert res["secondary_max_rel"] == pytest.approx(base["secondary_max_rel"])
+    assert res["sign_changes"] == base["sign_changes"] == 2

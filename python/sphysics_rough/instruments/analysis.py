@@ -519,6 +519,11 @@ def secondary_flow(cs: pd.DataFrame, depth: float, width: float, span: float | N
     if nb < 3:
         raise ValueError(f"secondary_flow needs at least 3 batches for the uncertainty, got {nb}")
     mean = cs.groupby(["y", "height"])[["u", "v", "w"]].mean().reset_index()
+    if "samples" in cs:
+        # a bin that a few stray particles visit (a splash at a wall, beyond the lattice's last row)
+        # holds no mean flow: only bins with a tenth of the typical samples count
+        count = cs.groupby(["y", "height"]).samples.sum().reset_index(drop=True)
+        mean = mean[count.to_numpy() >= 0.1 * float(np.median(count))].reset_index(drop=True)
     mid = cs[(cs.height >= band[0] * depth) & (cs.height <= band[1] * depth)].copy()
     n = mid.samples if "samples" in mid else pd.Series(1.0, index=mid.index)
     level = (mid.w * n).groupby([mid.batch, mid.height]).transform("sum") / n.groupby([mid.batch, mid.height]).transform("sum")

@@ -354,8 +354,8 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
         rows.append(("secondary cells, from the cross-section's v, w", str(m["cells"] or "n/a"), sim))
         if "modelled_secondary_cells_resolved" in out:
             sim = (f"{out['modelled_secondary_cells']:.3g} ({out['modelled_secondary_sign_changes']} significant sign "
-                   f"changes" if out["modelled_secondary_cells_resolved"] else "no cells resolved (") + (
-                f"; mean {out['modelled_tau_b_mean']:.3g} Pa, undulation +-{100 * out['modelled_bed_shear_undulation']:.0f} "
+                   f"changes; " if out["modelled_secondary_cells_resolved"] else "no cells resolved (") + (
+                f"mean {out['modelled_tau_b_mean']:.3g} Pa, undulation +-{100 * out['modelled_bed_shear_undulation']:.0f} "
                 f"%, noise +-{100 * out['modelled_bed_shear_noise']:.0f} %; 2 dx from the wall left out)")
             rows.append(("secondary cells, from the modelled bed shear rho (nu_t + nu) dU/dz at 12 mm across the width",
                          str(m["cells"] or "n/a"), sim))
