@@ -411,3 +411,21 @@ def test_secondary_flow_ignores_a_bin_that_stray_particles_visit():
     res = analysis.secondary_flow(pd.concat([cs, stray], ignore_index=True), 0.09, 0.459, span=0.22)
     assert res["secondary_max_rel"] == pytest.approx(base["secondary_max_rel"])
     assert res["sign_changes"] == base["sign_changes"] == 2
+
+
+def test_coarsened_cross_section_weights_the_fine_bins_by_their_samples():
+    from sphysics_rough.instruments import uniform_flow
+    cell = 0.01
+    rows = [{"batch": b, "y": (iy + 0.5) * cell, "height": (iz + 0.5) * cell, "u": 0.1 * iy + 0.01 * iz + b,
+             "v": 0.0, "w": float(iy - iz), "nu_t": 1e-4 * (1 + iz), "samples": 1 + iy + 2 * iz}
+            for b in range(2) for iy in range(4) for iz in range(4)]
+    fine = pd.DataFrame(rows)
+    coarse = uniform_flow.coarsen_cross_section(fine, cell, 2)
+    assert len(coarse) == 2 * 2 * 2 and list(coarse.columns) == list(fine.columns)
+    one = coarse[(coarse.batch == 1) & np.isclose(coarse.y, 0.03) & np.isclose(coarse.height, 0.01)].iloc[0]
+    part = fine[(fine.batch == 1) & (fine.y > 0.02) & (fine.height < 0.02)]
+    assert one.samples == part.samples.sum()
+    for c in ("u", "w", "nu_t"):
+        assert one[c] == pytest.approx(np.average(part[c], weights=part.samples), rel=1e-12)
+    with pytest.raises(ValueError, match="factor"):
+        uniform_flow.coarsen_cross_section(fine, cell, 0)

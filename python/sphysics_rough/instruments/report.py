@@ -168,9 +168,7 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
     if u_scale > 0 and tables.get("profile") is not None and len(tables["profile"]):
         prof = tables["profile"]
         if cfg.dim == 3 and cfg.geometry.symmetry_y and "y" in prof and "v_rms" in prof:
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                plane = half_width(cfg)
+            plane = _half_width(cfg)
             if float(np.max(np.abs(prof.y - plane))) < cfg.h:
                 # the lateral velocity of the mirror is zero on the symmetry plane: no v intensity there
                 prof = prof.drop(columns="v_rms")
@@ -213,17 +211,25 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
             "bed_shear_undulation": spread / mean, "bed_shear_noise": se / mean}
 
 
+def _half_width(cfg: CaseConfig) -> float:
+    """The symmetry plane's y (half_width), without its rounding warning: reported when the run started."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return half_width(cfg)
+
+
 def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict, t_to: float | None = None) -> dict:
     """The secondary currents of the cross-section from the snapshots (analysis.secondary_flow):
-    their cell count from the mid-depth vertical velocity, and their strength."""
+    their cell count from the mid-depth vertical velocity, and their strength; with nu_t in the
+    snapshots also the modelled bed shear across the width. The snapshots are read once, in bins of
+    one dx (dU/dz at 12 mm), coarsened to 2 dx for the secondary currents."""
     if cfg.geometry.type != "rough_channel" or not (run_dir / "snapshots").is_dir():
         return {}
     try:
-        cs = uniform_flow.cross_section_flow(run_dir, cfg, t_from, t_to=t_to)
         g = cfg.geometry
-        with warnings.catch_warnings():       # the half width's rounding was reported when the run started
-            warnings.simplefilter("ignore")
-            span = half_width(cfg) if g.symmetry_y else g.width
+        fine = uniform_flow.cross_section_flow(run_dir, cfg, t_from, t_to=t_to, cell=g.dx)
+        cs = uniform_flow.coarsen_cross_section(fine, g.dx, 2)
+        span = _half_width(cfg) if g.symmetry_y else g.width
         sec = analysis.secondary_flow(cs, g.fill_depth, g.width, span=span)
     except ValueError as exc:
         return {"secondary_flow_note": str(exc)}
@@ -233,10 +239,9 @@ def _secondary_flow(run_dir: Path, cfg: CaseConfig, t_from: float, tables: dict,
            "secondary_sign_changes": sec["sign_changes"], "secondary_span": sec["span"],
            "secondary_half_width": bool(half), "secondary_max_rel": sec["secondary_max_rel"],
            "secondary_batches": sec["batches"]}
-    # the modelled bed shear across the width (bins of one dx over the height for dU/dz at 12 mm)
-    if "nu_t" in cs:
+    # the modelled bed shear across the width (the bins of one dx over the height for dU/dz at 12 mm)
+    if "nu_t" in fine:
         try:
-            fine = uniform_flow.cross_section_flow(run_dir, cfg, t_from, t_to=t_to, cell=cfg.geometry.dx)
             tau = analysis.bed_shear_across_width(fine, height=0.012, nu=cfg.physics.nu0, rho=cfg.physics.rho0)
         except ValueError as exc:
             out["modelled_bed_shear_note"] = str(exc)

@@ -185,6 +185,27 @@ def cross_section_flow(run_dir, cfg: CaseConfig, t_from: float, batches: int = 8
     return out[["batch", "y", "height"] + fields + ["samples"]]
 
 
+def coarsen_cross_section(cs: pd.DataFrame, cell: float, factor: int) -> pd.DataFrame:
+    """A cross_section_flow table of bins ``cell`` on bins ``factor`` times as large (factor x factor each),
+    the means weighted by their samples: the table that cross_section_flow gives with that cell,
+    without reading the snapshots again (up to the rounding of the means)."""
+    if not (isinstance(factor, int) and factor >= 1):
+        raise ValueError(f"factor = {factor!r} is not allowed: must be a whole number >= 1")
+    fine = float(cell)
+    fields = [c for c in ("u", "v", "w", "nu_t") if c in cs]
+    work = cs.assign(iy=np.floor(cs.y / fine).astype(int) // factor,
+                     iz=np.floor(cs.height / fine).astype(int) // factor)
+    weighted = work[fields].mul(work.samples, axis=0).assign(batch=work.batch, iy=work.iy, iz=work.iz,
+                                                             samples=work.samples)
+    grouped = weighted.groupby(["batch", "iy", "iz"])
+    out = grouped[fields].sum().div(grouped.samples.sum(), axis=0)
+    out["samples"] = grouped.samples.sum()
+    out = out.reset_index()
+    out["y"] = (out.pop("iy") + 0.5) * fine * factor
+    out["height"] = (out.pop("iz") + 0.5) * fine * factor
+    return out[["batch", "y", "height"] + fields + ["samples"]]
+
+
 def summary(cfg: CaseConfig, diag: pd.DataFrame, average_from: float) -> dict:
     """Bulk velocity over the averaging window, u*_total, the steadiness verdict (see verdict),
     against Table 3.1; both bulk velocities of the table, U and Q / (B h), are given."""
