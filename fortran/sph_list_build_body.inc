@@ -3,6 +3,8 @@
 ! for fluid i, fluid j only for boundary i (the only pairs the pair loops evaluate).
 ! Each i writes only its own column, in sweep order, so the list is thread independent.
 ! `most` returns the longest list; where it exceeds g%max_nb the caller grows and rebuilds.
+! With g%fluid_first a fluid i's normal entries, and its mirror entries, are each reordered
+! fluid first (list_fluid_first).
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n)
 integer, intent(in) :: kind(n)
@@ -47,6 +49,7 @@ do i = 1, n
         cnt = cnt + merge(1, 0, take)
   include 'sph_neighbour_loop_end.inc'
   cnt_normal = cnt
+  if (g%fluid_first .and. fluid_i .and. cnt <= slots) call list_fluid_first(g%nbr(1:cnt, i), kind)
   if (sa > 0) then
     if (xi(sa) > sc - reach) then
       ! the same sweep around the mirror image of i
@@ -58,6 +61,7 @@ do i = 1, n
             cnt = cnt + merge(1, 0, take)
       include 'sph_neighbour_loop_end.inc'
       g%nnb_m(i) = cnt - cnt_normal
+      if (g%fluid_first .and. fluid_i .and. cnt <= slots) call list_fluid_first(g%nbr(cnt_normal + 1:cnt, i), kind)
     end if
   end if
   g%nnb(i) = cnt_normal

@@ -28,7 +28,7 @@ module sph_neighbours
   use sph_particles, only: particles_t, particles_permute, kind_fluid
   implicit none
   private
-  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image, grid_seam_pair_kept
+  public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image, grid_seam_pair_kept, list_fluid_first
   public :: grid_restore_list
   public :: grid_point_images, grid_point_image, grid_point_cells, grid_point_r2
 
@@ -63,6 +63,10 @@ module sph_neighbours
     integer :: sym_axis = 0                 !< axis of the symmetry plane (0: none)
     real(wp) :: sym_coord = 0.0_wp          !< its position (domain_max on that axis)
     integer, allocatable :: nnb_m(:)        !< (n) mirror entries, stored after the nnb(i) normal ones
+    !> a fluid particle's normal entries, and its mirror entries, list the fluid neighbours first
+    !> and the walls after them (each part in sweep order), so that a pair loop can take a sum
+    !> over the fluid neighbours as a partial sum of the sum over all (sph_rates_body.inc)
+    logical :: fluid_first = .false.
     integer, allocatable :: nbr(:,:)        !< (max_nb + 1, n) neighbours of each particle (sorted indices); the
                                             !< last row takes the list build's rejected candidates
     real(wp), allocatable :: pos_build(:,:) !< (dim, n) positions at the last build
@@ -213,6 +217,26 @@ contains
       k_hi = g%nnb(i) + g%nnb_m(i)
     end if
   end subroutine grid_image
+
+  !> Reorders list in place so that the fluid neighbours come first and the walls after them,
+  !> each part in its old order (list builds only: not a hot loop).
+  pure subroutine list_fluid_first(list, kind)
+    integer, intent(inout) :: list(:)
+    integer, intent(in) :: kind(:)
+    integer :: walls(size(list)), k, nf, nw
+    nf = 0
+    nw = 0
+    do k = 1, size(list)
+      if (kind(list(k)) == kind_fluid) then
+        nf = nf + 1
+        list(nf) = list(k)
+      else
+        nw = nw + 1
+        walls(nw) = list(k)
+      end if
+    end do
+    list(nf + 1:nf + nw) = walls(1:nw)
+  end subroutine list_fluid_first
 
   !> Largest squared displacement (minimum image on periodic axes) since the last build.
   real(wp) function max_displacement2(g, p) result(dmax2)

@@ -52,6 +52,11 @@ logical :: diff_form
 real(rk) :: num_s, den_s, grad_c(ndim), grad_n(ndim), grad_u(ndim, ndim), grad_rho(ndim), div_r
 real(rk) :: shift(ndim), nrm(ndim), len_n, len_s
 logical :: do_avg, do_shift, walk_seam_rule
+! split_grad: over a fluid-first list (g%fluid_first) the shifting's fluid velocity gradient is a
+! partial sum of the SPS velocity gradient, its first m_f slots (the fluid ones); kb: the first
+! lane group that may hold a wall slot
+logical :: split_grad
+integer :: m_f, kb
 ! per-thread scratch of the passes, one slot per list entry, component-major (structure of arrays)
 ! so that the pair pass reads and writes unit-stride data and the compiler vectorises it; the
 ! slots past the m pairs, up to a multiple of `lanes`, hold zero-weight padding
@@ -84,10 +89,11 @@ walk_seam_rule = g%seam_upstream
 do_avg = prm%strain_average
 do_shift = prm%shift%active
 do_nl = prm%sps_tensor .and. pair_kind >= pair_sps_eddy
+split_grad = do_shift .and. pair_kind >= pair_sps_stress .and. g%fluid_first
 !$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift, walk_seam_rule, sps_nl, do_nl) private(dr, r2, nu_t_i, nl_i) &
+!$omp          do_avg, do_shift, walk_seam_rule, sps_nl, do_nl, split_grad) private(dr, r2, nu_t_i, nl_i, m_f, kb) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
@@ -326,9 +332,21 @@ do i = 1, n
       if (pair_kind >= pair_sps_stress) then
         ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
         l_grad = 0.0_rk
-        l_grad(1, :) = grad_i
+        kb = -1
+        if (split_grad) then
+          ! the fluid slots come first: the lane sums before group kb are the fluid's alone, the
+          ! shifting's gradient (l_gu, taken there; group kb's fluid slots are added below)
+          m_f = 0
+          do k = 1, m
+            m_f = m_f + nint(n_fluid(k))
+          end do
+          kb = lanes * (m_f / lanes)
+        else
+          l_grad(1, :) = grad_i
+        end if
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
+          if (k0 == kb) l_gu = l_grad
           do b = 1, ndim
             do l = 1, lanes
               l_gw(l, 1) = t_f(k0 + l) * drl(k0 + l, b)
@@ -341,13 +359,42 @@ do i = 1, n
             end do
           end do
         end do
-        do a = 1, ndim * ndim
-          grad_i(a) = sum(l_grad(:, a))
-        end do
+        if (split_grad) then
+          if (kb == mp) then
+            ! every slot is fluid
+            l_gu = l_grad
+          else
+            ! the fluid slots of group kb (a wall or padding slot adds exactly zero)
+            k0 = kb
+            do b = 1, ndim
+              do l = 1, lanes
+                l_gw(l, 1) = t_f(k0 + l) * drl(k0 + l, b)
+              end do
+              do a = 1, ndim
+                do l = 1, lanes
+                  l_gu(l, a + ndim * (b - 1)) = l_gu(l, a + ndim * (b - 1)) + n_fluid(k0 + l) &
+                    * (sgn2(a + ndim * (b - 1)) * (-n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1)))
+                end do
+              end do
+            end do
+          end if
+          do b = 1, ndim
+            do a = 1, ndim
+              k = a + ndim * (b - 1)
+              grad_i(k) = grad_i(k) + sum(l_grad(:, k))
+              grad_u(a, b) = grad_u(a, b) + sum(l_gu(:, k))
+            end do
+          end do
+        else
+          do a = 1, ndim * ndim
+            grad_i(a) = sum(l_grad(:, a))
+          end do
+        end if
       end if
       if (diff_form) then
         ! S = sum_j V_j (P_j - P_i) grad_i W_ij and M = -sum_j V_j f r_ij (x) r_ij (= I in a full
-        ! support), so that M^-1 S is exact for a linear pressure field
+        ! support), so that M^-1 S is exact for a linear pressure field; M is symmetric: its upper
+        ! triangle is summed, the lower one copied from it before the solve
         l_pg = 0.0_rk
         l_ps = 0.0_rk
         l_kgc = 0.0_rk
@@ -366,7 +413,7 @@ do i = 1, n
             end do
           end do
           do b = 1, ndim
-            do a = 1, ndim
+            do a = 1, b
               do l = 1, lanes
                 l_kgc(l, a + ndim * (b - 1)) = l_kgc(l, a + ndim * (b - 1)) - l_s(l) * drl(k0 + l, a) * drl(k0 + l, b)
               end do
@@ -377,8 +424,10 @@ do i = 1, n
           pg_i(a) = pg_i(a) + sgn(a) * sum(l_pg(:, a))
           ps_i(a) = ps_i(a) + sgn(a) * sum(l_ps(:, a))
         end do
-        do a = 1, ndim * ndim
-          kgc_i(a) = kgc_i(a) + sgn2(a) * sum(l_kgc(:, a))
+        do b = 1, ndim
+          do a = 1, b
+            kgc_i(a + ndim * (b - 1)) = kgc_i(a + ndim * (b - 1)) + sgn2(a + ndim * (b - 1)) * sum(l_kgc(:, a + ndim * (b - 1)))
+          end do
         end do
       end if
       if (do_avg) then
@@ -407,14 +456,10 @@ do i = 1, n
         l_gc = 0.0_rk
         l_gn = 0.0_rk
         l_div = 0.0_rk
-        l_gu = 0.0_rk
         l_grho = 0.0_rk
         l_gc(1, :) = grad_c
         l_gn(1, :) = grad_n
         l_div(1) = div_r
-        do b = 1, ndim
-          l_gu(1, 1 + ndim * (b - 1):ndim * b) = grad_u(:, b)
-        end do
         l_grho(1, :) = grad_rho
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
@@ -433,14 +478,6 @@ do i = 1, n
               l_grho(l, a) = l_grho(l, a) + l_vj(l) * (n_rho(k0 + l) - rho_i) * l_gw(l, a)
             end do
           end do
-          do b = 1, ndim
-            do a = 1, ndim
-              do l = 1, lanes
-                l_gu(l, a + ndim * (b - 1)) = l_gu(l, a + ndim * (b - 1)) &
-                                              + l_vj(l) * sgn(a) * (n_vel(k0 + l, a) - vi(a)) * l_gw(l, b)
-              end do
-            end do
-          end do
         end do
         div_r = sum(l_div(:))
         do a = 1, ndim
@@ -448,12 +485,39 @@ do i = 1, n
           grad_n(a) = sum(l_gn(:, a))
           grad_rho(a) = sum(l_grho(:, a))
         end do
-        do b = 1, ndim
-          do a = 1, ndim
-            k = a + ndim * (b - 1)
-            grad_u(a, b) = sum(l_gu(:, k))
+        if (.not. split_grad) then
+          ! the fluid's velocity gradient (with the SPS gradient over a fluid-first list it was
+          ! taken above, as a partial sum)
+          l_gu = 0.0_rk
+          do b = 1, ndim
+            l_gu(1, 1 + ndim * (b - 1):ndim * b) = grad_u(:, b)
           end do
-        end do
+          !GCC$ novector
+          do k0 = 0, mp - lanes, lanes
+            do l = 1, lanes
+              l_vj(l) = n_vol(k0 + l) * n_fluid(k0 + l)
+            end do
+            do b = 1, ndim
+              do l = 1, lanes
+                l_gw(l, b) = sgn(b) * (t_f(k0 + l) * drl(k0 + l, b))
+              end do
+            end do
+            do b = 1, ndim
+              do a = 1, ndim
+                do l = 1, lanes
+                  l_gu(l, a + ndim * (b - 1)) = l_gu(l, a + ndim * (b - 1)) &
+                                                + l_vj(l) * sgn(a) * (n_vel(k0 + l, a) - vi(a)) * l_gw(l, b)
+                end do
+              end do
+            end do
+          end do
+          do b = 1, ndim
+            do a = 1, ndim
+              k = a + ndim * (b - 1)
+              grad_u(a, b) = sum(l_gu(:, k))
+            end do
+          end do
+        end if
       end if
     else
       ! boundary particles: continuity only, over their fluid neighbours
@@ -473,6 +537,11 @@ do i = 1, n
     ! the corrected difference in a (nearly) full support, blended into the symmetric form
     ! where the support is truncated (free surface, splashes): there the correction is
     ! ill-conditioned and unstable, while the symmetric form's P ~ 0 makes its residue small
+    do b = 1, ndim - 1
+      do a = b + 1, ndim
+        kgc_i(a + ndim * (b - 1)) = kgc_i(b + ndim * (a - 1))
+      end do
+    end do
     det_i = real(kgc_det(ndim, real(kgc_i, wp)), rk)
     wdiff = min(max((det_i - 0.45_rk) / 0.25_rk, 0.0_rk), 1.0_rk)
     ! the sums above hold the symmetric pressure term (-ps_i): swap the share wdiff of it

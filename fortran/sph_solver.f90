@@ -127,6 +127,9 @@ contains
       call grid_init(s%grid, opt, p%n, ierr, errmsg)
       if (ierr /= 0) return
       call setup_upstream_pair_options(s)   ! after grid_init: the seam rule lives in the grid
+      ! fluid neighbours first in the lists: the shifting's velocity gradient is then a partial
+      ! sum of the SPS gradient (sph_rates_body.inc)
+      s%grid%fluid_first = opt%shifting > 0.0_wp .and. opt%viscosity >= visc_sps
       s%relax_s0 = lattice_kernel_sum(s%kernel, opt%dim, opt%dx)
       s%pair%eta2 = (0.1_wp * opt%h)**2
       s%pair%alpha = opt%alpha

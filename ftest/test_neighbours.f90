@@ -4,7 +4,9 @@
 !> pairs finds within the list radius (minimum image across the seam; mirror entries: j within
 !> the radius of i's reflection), fluid j only for a wall i; and the list is the same after a
 !> re-sort of an unchanged state. The list build stores without a branch (a spare last row takes
-!> the rejected candidates), so these checks guard it.
+!> the rejected candidates), so these checks guard it. With fluid_first (shifting with an SPS
+!> closure) each part of a fluid i's list is the plain list's, reordered fluid first, each kind
+!> in its sweep order (the pair loop takes the shifting's fluid gradient as a partial sum).
 program test_neighbours
   use sph_kinds, only: wp, errmsg_len
   use sph_options, only: options_t
@@ -26,8 +28,8 @@ contains
     integer, parameter :: n = 900
     type(options_t) :: opt
     type(particles_t) :: p
-    type(grid_t) :: g
-    integer :: ierr, i, j, k, missing, extra, nlist, mirror_bad
+    type(grid_t) :: g, gf
+    integer :: ierr, i, j, k, missing, extra, nlist, mirror_bad, order_bad
     character(len=errmsg_len) :: errmsg
     real(wp) :: dr(3), r2, xm(3), cut2
     logical :: want(n), got(n)
@@ -96,6 +98,44 @@ contains
     call check(trim(label) // ': no pair beyond it is listed', extra == 0)
     call check(trim(label) // ': mirror entries are those of the reflection', mirror_bad == 0)
     call check(trim(label) // ': the lists are not empty', nlist > 10 * n)
+    ! the same (already sorted) state with fluid-first lists
+    call grid_init(gf, opt, n, ierr, errmsg)
+    gf%fluid_first = .true.
+    call grid_update(gf, p)
+    order_bad = 0
+    do i = 1, n
+      if (gf%nnb(i) /= g%nnb(i) .or. gf%nnb_m(i) /= g%nnb_m(i)) then
+        order_bad = order_bad + 1
+        cycle
+      end if
+      if (.not. fluid_first_part(p, g, gf, i, 1, g%nnb(i))) order_bad = order_bad + 1
+      if (.not. fluid_first_part(p, g, gf, i, g%nnb(i) + 1, g%nnb(i) + g%nnb_m(i))) order_bad = order_bad + 1
+    end do
+    call check(trim(label) // ': fluid-first lists are the plain ones, fluid first in sweep order', order_bad == 0)
   end subroutine run_case
+
+  !> Whether entries lo:hi of i's fluid-first list (gf) are those of its plain list (g) with the
+  !> fluid ones first, each kind in the plain order (a wall i's list holds fluid only: unchanged).
+  logical function fluid_first_part(p, g, gf, i, lo, hi) result(ok)
+    type(particles_t), intent(in) :: p
+    type(grid_t), intent(in) :: g, gf
+    integer, intent(in) :: i, lo, hi
+    integer :: expect(hi - lo + 1), nf, k
+    nf = 0
+    do k = lo, hi
+      if (p%kind(g%nbr(k, i)) == kind_fluid) then
+        nf = nf + 1
+        expect(nf) = g%nbr(k, i)
+      end if
+    end do
+    do k = lo, hi
+      if (p%kind(g%nbr(k, i)) /= kind_fluid) then
+        nf = nf + 1
+        expect(nf) = g%nbr(k, i)
+      end if
+    end do
+    if (p%kind(i) /= kind_fluid) expect = g%nbr(lo:hi, i)
+    ok = all(gf%nbr(lo:hi, i) == expect)
+  end function fluid_first_part
 
 end program test_neighbours

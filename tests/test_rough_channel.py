@@ -251,6 +251,34 @@ def test_particle_shifting_regularises_a_disordered_channel():
 
 
 
+def test_shifting_velocity_correction_uses_the_fluid_gradient_beside_the_sps_one():
+    # with an SPS closure the shifting's fluid velocity gradient is taken as a partial sum of the
+    # SPS gradient over fluid-first lists (sph_rates_body.inc): where the support holds fluid only
+    # the two are the same sum, so the Taylor correction is vel_grad . shift to round-off; next
+    # to the no-slip bed the SPS gradient also sees the walls' ghost velocities and the fluid one
+    # does not (a truncated support underestimates du/dz of u = S z)
+    cfg = shear_case(3, "sps_modified", sps_form="eddy_viscosity", shifting=2.0)
+    cfg = cfg.with_overrides({"time.integrator": "verlet", "time.verlet_sync": True})
+    sim = sr.Simulation(cfg)
+    fluid = sim.view("kind") == 0
+    rng = np.random.default_rng(5)
+    sim.view("pos")[:, fluid] += 0.1 * cfg.geometry.dx * rng.uniform(-1, 1, (3, fluid.sum()))
+    sim.view("vel")[0, fluid] = 20.0 * sim.view("pos")[-1, fluid]
+    sim.advance(max_steps=2)      # the first step has no shift (no previous time step)
+    fluid = sim.view("kind") == 0
+    z, shift, grad = sim.view("pos")[-1], sim.view("shift"), sim.view("vel_grad")
+    predicted = np.array([sum(grad[a + 3 * b] * shift[b] for b in range(3)) for a in range(3)])
+    support = 2.0 * cfg.h
+    interior = fluid & (z > support + cfg.geometry.dx) & (z < cfg.geometry.fill_depth - support - cfg.geometry.dx)
+    near_bed = fluid & (z < 0.6 * support)
+    assert interior.sum() > 100 and near_bed.sum() > 50
+    assert np.abs(shift[:3, interior]).max() > 0
+    scale = np.abs(predicted[:, interior]).max()
+    assert np.abs(shift[3:6, interior] - predicted[:, interior]).max() < 1e-9 * scale
+    ratio = shift[3, near_bed] / predicted[0, near_bed]
+    assert np.median(ratio) < 0.9, np.median(ratio)
+
+
 @pytest.mark.parametrize("every", [0.25, 1.0])
 def test_steadiness_detection_of_a_settling_flow_with_noise(every):
     # U(t) = U_inf + 0.05 exp(-t / 4 s) with 1 mm/s sample noise: the relative drift over 2 s
