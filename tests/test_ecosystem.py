@@ -169,14 +169,21 @@ def _lateral_probes(tau_shape, seed=0, samples=4000):
                      np.zeros((samples, 0)))
     stats = analysis.velocity_statistics(data, detrend=True)
     bed = analysis.bed_shear_reynolds(stats, cfg.datum, height=0.012, rho=1000.0)
-    return report._secondary_cells(bed, analysis.bed_shear_noise(data, cfg.datum, height=0.012, rho=1000.0), cfg)
+    noise = analysis.bed_shear_noise(data, cfg.datum, blocks=report.PROBE_BATCHES, height=0.012, rho=1000.0)
+    return report._secondary_cells(bed, noise, cfg)
 
 
 def test_secondary_cells_from_noise_are_not_counted():
     noise = _lateral_probes(lambda y: 0.3 + 0.0 * y)
     assert not noise["secondary_cells_resolved"] and math.isnan(noise["secondary_cells"])
     wavy = _lateral_probes(lambda y: 0.3 + 0.25 * np.cos(2 * np.pi * y / 0.153))
-    assert wavy["secondary_cells_resolved"] and wavy["secondary_cells"] > 2
+    # the cosine changes sign at y = 38, 115 and 191 mm (the probes beyond 2 dx = 20 mm count)
+    assert wavy["secondary_cells_resolved"] and wavy["secondary_sign_changes_probes"] == 3
+    assert wavy["secondary_cells"] == pytest.approx(3 * 0.459 / 0.2, rel=0.01)
+    # a lateral trend: its noisy middle crosses the mean many times, but only one change lies
+    # between probes that stand out of the noise
+    trend = _lateral_probes(lambda y: 0.1 + 2.0 * y, seed=1)
+    assert trend["secondary_cells_resolved"] and trend["secondary_sign_changes_probes"] == 1
 
 
 def test_strict_json_writes_null_for_nan(tmp_path):

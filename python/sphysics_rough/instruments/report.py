@@ -118,7 +118,7 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
         centre = bed.iloc[[int(np.argmax(bed.y))]] if "y" in bed else bed
         out["u_star_reynolds"] = float(np.sqrt(max(float(centre.tau_b.mean()), 0.0) / rho))
     if cfg.dim == 3 and len(bed) >= 3:
-        tables["bed_shear_noise"] = analysis.bed_shear_noise(late, datum, height=0.012, rho=rho)
+        tables["bed_shear_noise"] = analysis.bed_shear_noise(late, datum, blocks=PROBE_BATCHES, height=0.012, rho=rho)
         out.update(_secondary_cells(bed, tables["bed_shear_noise"], cfg))
     if cfg.dim == 3:
         out.update(_secondary_flow(run_dir, cfg, t_from, tables, t_to))
@@ -197,18 +197,44 @@ def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float, t_to: float
         return None
 
 
+# sub-windows of the probe record for the bed shear's noise: with 8 the Student-t factor of a 99 %
+# interval is 3.5 (5.8 with 4, which hides all but the largest undulations)
+PROBE_BATCHES = 8
+
+
 def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) -> dict:
-    """The count of secondary cells from the lateral bed shear, and whether the undulation stands
-    out of the noise: its rms about the mean must exceed twice the mean standard error of tau_b
-    (batch means over 4 sub-windows); otherwise the count is not stated ("not resolved")."""
-    cells = analysis.secondary_cells(bed.y, bed.tau_b, cfg.geometry.width)
-    spread = float(np.std(bed.tau_b.to_numpy()))
-    se = float(noise.tau_b_se.mean()) if len(noise) else float("nan")
-    resolved = bool(np.isfinite(se) and spread > 2.0 * se)
-    mean = abs(float(bed.tau_b.mean())) or float("nan")
-    return {"secondary_cells": cells["cells"] if resolved else float("nan"),
-            "secondary_cells_counted": cells["cells"], "secondary_cells_resolved": resolved,
-            "bed_shear_undulation": spread / mean, "bed_shear_noise": se / mean}
+    """The count of secondary cells from the probes' lateral Reynolds bed shear at 12 mm, by the
+    rule of the other two methods (analysis.bed_shear_cells): a sign change of tau_b - mean counts
+    only between runs of probes that stand out of their own noise (batch means over PROBE_BATCHES
+    sub-windows, analysis.bed_shear_noise), beyond 2 dx from the side wall; a noise-only profile
+    is "not resolved". The count is scaled from the probes' span to the flume's width."""
+    nan = float("nan")
+    tau = bed.copy()
+    if len(noise) == len(bed):
+        tau["tau_b_se"] = noise.tau_b_se.to_numpy()
+    else:
+        tau["tau_b_se"] = nan
+    # one value per lateral position (a probe grid with several x: their mean, and its s.e.)
+    tau = tau.groupby("y", as_index=False).agg(tau_b=("tau_b", "mean"), tau_b_se=("tau_b_se", "mean"),
+                                               n=("tau_b", "size"))
+    tau["tau_b_se"] /= np.sqrt(tau.n)
+    tau = tau[np.isfinite(tau.tau_b)].sort_values("y")
+    y = tau.y.to_numpy()
+    mean = abs(float(tau.tau_b.mean())) or nan
+    out = {"secondary_cells": nan, "secondary_cells_resolved": False,
+           "bed_shear_undulation": float(np.std(tau.tau_b.to_numpy())) / mean,
+           "bed_shear_noise": float(np.nanmean(tau.tau_b_se.to_numpy())) / mean if len(tau) else nan,
+           "secondary_sign_changes_probes": 0}
+    # the probes from 2 dx on (1.5 dx: a probe placed at 2 dx stays in despite round-off)
+    wall = 1.5 * cfg.geometry.dx
+    if not np.isfinite(tau.tau_b_se).all() or np.count_nonzero(y >= wall) < 3:
+        return out
+    span = float(y[-1] - y[y >= wall][0])
+    cells = analysis.bed_shear_cells(tau, cfg.geometry.width, span, batches=PROBE_BATCHES, wall_layer=wall)
+    out.update(secondary_cells=cells["cells_full_width"], secondary_cells_resolved=cells["resolved"],
+               secondary_sign_changes_probes=cells["sign_changes"],
+               bed_shear_undulation=cells["undulation"], bed_shear_noise=cells["noise"])
+    return out
 
 
 def _half_width(cfg: CaseConfig) -> float:
@@ -274,8 +300,8 @@ def _flags(out: dict, cfg: CaseConfig) -> list[str]:
                      "the domain, not the flow, sets it")
     if out.get("secondary_cells_resolved") is False:
         flags.append(f"secondary cells: not resolved (the lateral bed shear varies by +-"
-                     f"{100 * out['bed_shear_undulation']:.0f} % rms, within twice its noise, "
-                     f"+-{100 * out['bed_shear_noise']:.0f} %)")
+                     f"{100 * out['bed_shear_undulation']:.0f} % rms; no two neighbouring probes stand out of "
+                     f"their noise, +-{100 * out['bed_shear_noise']:.0f} %, at 99 %)")
     return flags
 
 
@@ -343,11 +369,12 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
                      f"{analysis.OUTER_BAND[1]:g} h", "1 (uniform flow)",
                      f"{out['stress_ratio']:.3g} x on average, largest deviation {100 * out['stress_max_deviation']:.0f} % "
                      f"({out['stress_points']} probes)" if np.isfinite(out["stress_ratio"]) else "n/a"))
-    if "secondary_cells_counted" in out:
-        sim = (f"{out['secondary_cells']:.3g} (bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
+    if "secondary_cells_resolved" in out:
+        sim = (f"{out['secondary_cells']:.3g} ({out['secondary_sign_changes_probes']} significant sign changes; "
+               f"bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
                f"+-{100 * out['bed_shear_noise']:.0f} %)" if out["secondary_cells_resolved"] else
-               f"not resolved (undulation +-{100 * out['bed_shear_undulation']:.0f} % within twice the noise "
-               f"+-{100 * out['bed_shear_noise']:.0f} %)")
+               f"not resolved (undulation +-{100 * out['bed_shear_undulation']:.0f} %; nowhere out of the noise "
+               f"+-{100 * out['bed_shear_noise']:.0f} % at 99 %)")
         rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)", sim))
     if "secondary_cells_velocity_resolved" in out:
         span = (f"wall to the symmetry plane ({1000 * out['secondary_span']:.0f} mm), scaled to the flume's width"
