@@ -10,7 +10,8 @@
 module sph_forces
   use sph_kinds, only: wp, sp, max_dim
   use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
-  use sph_particles, only: particles_t, kind_fluid, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau
+  use sph_particles, only: particles_t, kind_fluid, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau, &
+                           pf_strain
   use sph_kernels, only: kernel_t
   use sph_neighbours, only: grid_t, grid_near_seam, grid_seam_pair_kept
   use sph_shifting, only: shift_params_t
@@ -172,6 +173,8 @@ contains
       p%pair_fields(d2 + pf_sound, i) = p%sound(i)
       p%pair_fields(d2 + pf_nu_t, i) = p%nu_t(i)
       p%pair_fields(d2 + pf_tau, i) = p%sps_tau(1, i)
+      ! (set only with the modified SPS; elsewhere a stale value nobody reads)
+      p%pair_fields(d2 + pf_strain, i) = p%rwork(i)
     end do
     !$omp end parallel do
     call rates_dispatch(p, g, ker, prm, ierr)

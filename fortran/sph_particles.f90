@@ -9,15 +9,16 @@ module sph_particles
   private
   public :: particles_t, particles_alloc, particles_permute
   public :: kind_fluid, kind_boundary
-  public :: pair_fields_of, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau
+  public :: pair_fields_of, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau, pf_strain
 
   !> Particle kinds.
   integer, parameter :: kind_fluid = 0, kind_boundary = 1
   !> A particle's pair-field record (particles_t%pair_fields): velocity (dim entries), the velocity
   !> the viscous terms see (dim), then, at 2*dim + these offsets: mass, density, P/rho^2, volume
-  !> m/rho, 1 for fluid and 0 for a wall, sound speed, eddy viscosity, isotropic SPS stress / rho^2.
+  !> m/rho, 1 for fluid and 0 for a wall, sound speed, eddy viscosity, isotropic SPS stress / rho^2,
+  !> the strain rate that the modified SPS averages.
   integer, parameter :: pf_mass = 1, pf_rho = 2, pf_pr = 3, pf_vol = 4, pf_fluid = 5, pf_sound = 6, pf_nu_t = 7, &
-                        pf_tau = 8
+                        pf_tau = 8, pf_strain = 9
 
   !> The particle state, its rates and the start-of-step copy used by the integrators.
   type particles_t
@@ -61,7 +62,7 @@ contains
   !> Length of the pair-field record in dim dimensions.
   pure integer function pair_fields_of(dim)
     integer, intent(in) :: dim
-    pair_fields_of = 2 * dim + pf_tau
+    pair_fields_of = 2 * dim + pf_strain
   end function pair_fields_of
 
   !> Allocates every array for n particles in dim dimensions and zeroes them.

@@ -11,7 +11,7 @@ real(wp), intent(in) :: pos(ndim, n), vel(ndim, n), vel_visc(ndim, n), rho(n), m
 real(wp), intent(in) :: vol(n)
 integer, intent(in) :: kind(n)
 ! the neighbours' pair-field records (sph_particles: pair_fields, packed by forces_compute)
-real(wp), intent(in) :: pf(2 * ndim + pf_tau, n)
+real(wp), intent(in) :: pf(2 * ndim + pf_strain, n)
 type(grid_t), intent(in) :: g
 type(kernel_t), intent(in) :: ker
 type(pair_params_t), intent(in) :: prm
@@ -69,7 +69,7 @@ real(rk) :: drl(g%max_nb + lanes - 1, ndim), r2l(g%max_nb + lanes - 1), t_drho(g
 real(rk) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndim), n_mass(g%max_nb + lanes - 1), &
             n_rho(g%max_nb + lanes - 1), n_pr(g%max_nb + lanes - 1), n_vol(g%max_nb + lanes - 1), &
             n_fluid(g%max_nb + lanes - 1), n_sound(g%max_nb + lanes - 1), n_nu_t(g%max_nb + lanes - 1), &
-            n_tau(g%max_nb + lanes - 1)
+            n_tau(g%max_nb + lanes - 1), n_strain(g%max_nb + lanes - 1)
 ! The sums over the pairs: `lanes` interleaved partial sums per quantity (slot k feeds lane
 ! mod(k - 1, lanes) + 1), added in lane order at the end (sum over the lanes). The lanes are independent, so the
 ! compiler vectorises them, and the order of the additions is fixed in the source: the result is
@@ -97,7 +97,7 @@ split_grad = do_shift .and. pair_kind >= pair_sps_stress .and. g%fluid_first
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
-!$omp   private(n_vel, n_vvisc, n_mass, n_rho, n_pr, n_vol, n_fluid, n_sound, n_nu_t, n_tau) &
+!$omp   private(n_vel, n_vvisc, n_mass, n_rho, n_pr, n_vol, n_fluid, n_sound, n_nu_t, n_tau, n_strain) &
 !$omp   private(k0, l, mp, l_drho, l_acc, l_xsph, l_grad, l_pg, l_ps, l_kgc, l_num, l_den, l_gc, l_gn, l_div, l_gu) &
 !$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &
 !$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
@@ -168,6 +168,8 @@ do i = 1, n
           n_nu_t(k) = pf(2 * ndim + pf_nu_t, j)
           n_tau(k) = pf(2 * ndim + pf_tau, j)
         end if
+        ! the strain rate that the modified SPS averages (a stale value with the standard SPS)
+        if (pair_kind >= pair_sps_stress) n_strain(k) = pf(2 * ndim + pf_strain, j)
       end do
       ! @slots-gather-end
       ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
@@ -265,6 +267,7 @@ do i = 1, n
         n_pr(k) = 0.0_rk
         n_vol(k) = 0.0_rk
         n_fluid(k) = 0.0_rk
+        n_strain(k) = 0.0_rk
       end do
       ! optional terms in loops of their own, so that the pair pass above stays branch-free
       if (prm%tensile) then
@@ -441,7 +444,7 @@ do i = 1, n
           do l = 1, lanes
             k = k0 + l
             l_vj(l) = n_vol(k) * t_w(k) * n_fluid(k)
-            l_num(l) = l_num(l) + l_vj(l) * real(strain(jl(k)), rk)
+            l_num(l) = l_num(l) + l_vj(l) * n_strain(k)
             l_den(l) = l_den(l) + l_vj(l)
           end do
         end do

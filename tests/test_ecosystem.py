@@ -154,8 +154,9 @@ def test_fits_outside_physical_bounds_are_flagged():
     assert report._flags({"ks_fit": 0.02, "u_star_fit": 0.045}, cfg) == []
 
 
-def _lateral_probes(tau_shape, seed=0, samples=4000):
-    """A 3D lateral line of probes at 12 mm with -<u'w'> = tau_shape(y) + noise."""
+def _lateral_probes(tau_shape, seed=0, samples=4000, amplitude=0.03):
+    """A 3D lateral line of probes at 12 mm with -<u'w'> = amplitude^2 sqrt(tau_shape(y)) + noise
+    (rho <u'w'> about 0.5 Pa, a quarter of condition 8's rho u*^2, with the default amplitude)."""
     cfg = load_case("condition8", dim=3)
     rng = np.random.default_rng(seed)
     y = np.arange(0.01, 0.23, 0.01)
@@ -163,7 +164,7 @@ def _lateral_probes(tau_shape, seed=0, samples=4000):
     a = rng.standard_normal((samples, len(y)))
     b = rng.standard_normal((samples, len(y)))
     c = np.sqrt(np.clip(tau_shape(y), 0, 1))
-    u, w = 0.03 * a, -0.03 * (c * a + np.sqrt(1 - c ** 2) * b)
+    u, w = amplitude * a, -amplitude * (c * a + np.sqrt(1 - c ** 2) * b)
     data = ProbeData.from_arrays(3, np.arange(samples) * 0.01, np.arange(samples), pos, np.zeros((0, 2)),
                      {"u": 0.4 + u, "v": 0.0 * u, "w": w}, np.ones_like(u), np.zeros((samples, 0)),
                      np.zeros((samples, 0)))
@@ -176,14 +177,18 @@ def _lateral_probes(tau_shape, seed=0, samples=4000):
 def test_secondary_cells_from_noise_are_not_counted():
     noise = _lateral_probes(lambda y: 0.3 + 0.0 * y)
     assert not noise["secondary_cells_resolved"] and math.isnan(noise["secondary_cells"])
-    wavy = _lateral_probes(lambda y: 0.3 + 0.25 * np.cos(2 * np.pi * y / 0.153))
-    # the cosine changes sign at y = 38, 115 and 191 mm (the probes beyond 2 dx = 20 mm count)
+    wavy = _lateral_probes(lambda y: 0.3 + 0.25 * np.cos(2 * np.pi * y / 0.153), samples=16000)
+    # the cosine changes sign at y = 38, 115 and 191 mm (the probes from 2 dx = 20 mm count)
     assert wavy["secondary_cells_resolved"] and wavy["secondary_sign_changes_probes"] == 3
     assert wavy["secondary_cells"] == pytest.approx(3 * 0.459 / 0.2, rel=0.01)
     # a lateral trend: its noisy middle crosses the mean many times, but only one change lies
     # between probes that stand out of the noise
-    trend = _lateral_probes(lambda y: 0.1 + 2.0 * y, seed=1)
+    trend = _lateral_probes(lambda y: 0.1 + 2.0 * y, seed=1, samples=16000)
     assert trend["secondary_cells_resolved"] and trend["secondary_sign_changes_probes"] == 1
+    # the same wave in a resolved stress of 0.2 % of rho u*^2 (a model that resolves no turbulence)
+    faint = _lateral_probes(lambda y: 0.3 + 0.25 * np.cos(2 * np.pi * y / 0.153), samples=16000, amplitude=0.003)
+    assert faint["bed_shear_resolved_share"] < report.RESOLVED_SHARE_MIN and not faint["secondary_cells_resolved"]
+    assert "below 10 %" in report._probe_cells_not_resolved(faint)
 
 
 def test_strict_json_writes_null_for_nan(tmp_path):

@@ -26,6 +26,7 @@ def particle_bytes(dim: int) -> int:
     doubles = (7 * dim            # pos, vel, acc, xsph, vel_visc, pos_start, vel_start
                + 4 * dim * dim    # vel_grad, sps_tau, sps_nl, rwork
                + 2 * dim + 1      # shift
+               + 2 * dim + 9      # the pair loop's neighbour record (pair_fields)
                + 9                # rho, mass, press, sound, p_over_rho2, drho, visc_rate, rho_start, nu_t
                + dim)             # neighbour-list build positions
     ints = 3 + 2 + NEIGHBOUR_SLOTS[dim]   # kind, id, iwork; neighbour counts; list slots

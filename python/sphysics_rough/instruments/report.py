@@ -197,9 +197,13 @@ def _snapshot_profile(run_dir: Path, cfg: CaseConfig, t_from: float, t_to: float
         return None
 
 
-# sub-windows of the probe record for the bed shear's noise: with 8 the Student-t factor of a 99 %
-# interval is 3.5 (5.8 with 4, which hides all but the largest undulations)
-PROBE_BATCHES = 8
+# sub-windows of the probe record for the bed shear's noise. Not more: each sub-window's covariance
+# is taken about its own trend, so shorter ones leave out the slow motions and understate the
+# scatter (a 4 s 3D run from the lattice start: 10 x smaller standard errors with 8 than with 4)
+PROBE_BATCHES = 4
+# the resolved (probe) bed shear must carry at least this share of rho u*^2 for its lateral
+# pattern to be counted: a model that resolves almost no turbulence has a pattern of nothing
+RESOLVED_SHARE_MIN = 0.1
 
 
 def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) -> dict:
@@ -207,7 +211,8 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
     rule of the other two methods (analysis.bed_shear_cells): a sign change of tau_b - mean counts
     only between runs of probes that stand out of their own noise (batch means over PROBE_BATCHES
     sub-windows, analysis.bed_shear_noise), beyond 2 dx from the side wall; a noise-only profile
-    is "not resolved". The count is scaled from the probes' span to the flume's width."""
+    is "not resolved", and so is a resolved stress below RESOLVED_SHARE_MIN of rho u*^2 (u* of
+    the uniform flow, sqrt(g h S)). The count is scaled from the probes' span to the flume's width."""
     nan = float("nan")
     tau = bed.copy()
     if len(noise) == len(bed):
@@ -224,10 +229,12 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
     out = {"secondary_cells": nan, "secondary_cells_resolved": False,
            "bed_shear_undulation": float(np.std(tau.tau_b.to_numpy())) / mean,
            "bed_shear_noise": float(np.nanmean(tau.tau_b_se.to_numpy())) / mean if len(tau) else nan,
-           "secondary_sign_changes_probes": 0}
+           "secondary_sign_changes_probes": 0,
+           "bed_shear_resolved_share": float(tau.tau_b.mean()) / (cfg.physics.rho0 * uniform_flow.uniform_shear_velocity(cfg) ** 2)}
     # the probes from 2 dx on (1.5 dx: a probe placed at 2 dx stays in despite round-off)
     wall = 1.5 * cfg.geometry.dx
-    if not np.isfinite(tau.tau_b_se).all() or np.count_nonzero(y >= wall) < 3:
+    if not np.isfinite(tau.tau_b_se).all() or np.count_nonzero(y >= wall) < 3 \
+            or not out["bed_shear_resolved_share"] >= RESOLVED_SHARE_MIN:
         return out
     span = float(y[-1] - y[y >= wall][0])
     cells = analysis.bed_shear_cells(tau, cfg.geometry.width, span, batches=PROBE_BATCHES, wall_layer=wall)
@@ -235,6 +242,16 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
                secondary_sign_changes_probes=cells["sign_changes"],
                bed_shear_undulation=cells["undulation"], bed_shear_noise=cells["noise"])
     return out
+
+
+def _probe_cells_not_resolved(out: dict) -> str:
+    """Why the probes' lateral bed shear gives no cell count, in one sentence."""
+    share = out.get("bed_shear_resolved_share", float("nan"))
+    if not share >= RESOLVED_SHARE_MIN:
+        return (f"secondary cells: not counted from the probes (the resolved bed shear is {100 * share:.2g} % of "
+                f"rho u*^2, below {100 * RESOLVED_SHARE_MIN:.0f} %: the modelled bed shear applies)")
+    return (f"secondary cells: not resolved (the lateral bed shear varies by +-{100 * out['bed_shear_undulation']:.0f} "
+            f"% rms; no two neighbouring probes stand out of their noise, +-{100 * out['bed_shear_noise']:.0f} %, at 99 %)")
 
 
 def _half_width(cfg: CaseConfig) -> float:
@@ -299,9 +316,7 @@ def _flags(out: dict, cfg: CaseConfig) -> list[str]:
         flags.append(f"W(r) fit: L0 = {1000 * l0:.3g} mm exceeds half the periodic reach ({500 * reach:g} mm): "
                      "the domain, not the flow, sets it")
     if out.get("secondary_cells_resolved") is False:
-        flags.append(f"secondary cells: not resolved (the lateral bed shear varies by +-"
-                     f"{100 * out['bed_shear_undulation']:.0f} % rms; no two neighbouring probes stand out of "
-                     f"their noise, +-{100 * out['bed_shear_noise']:.0f} %, at 99 %)")
+        flags.append(_probe_cells_not_resolved(out))
     return flags
 
 
@@ -373,8 +388,7 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
         sim = (f"{out['secondary_cells']:.3g} ({out['secondary_sign_changes_probes']} significant sign changes; "
                f"bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
                f"+-{100 * out['bed_shear_noise']:.0f} %)" if out["secondary_cells_resolved"] else
-               f"not resolved (undulation +-{100 * out['bed_shear_undulation']:.0f} %; nowhere out of the noise "
-               f"+-{100 * out['bed_shear_noise']:.0f} % at 99 %)")
+               _probe_cells_not_resolved(out).removeprefix("secondary cells: "))
         rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)", sim))
     if "secondary_cells_velocity_resolved" in out:
         span = (f"wall to the symmetry plane ({1000 * out['secondary_span']:.0f} mm), scaled to the flume's width"
