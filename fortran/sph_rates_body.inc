@@ -307,13 +307,14 @@ do i = 1, n
       end if
       ! the sums (lanes: see the declarations)
       ! lane 1 starts from the running sums (so that with one lane the additions are those of a
-      ! plain loop over the list, image after image)
+      ! plain loop over the list, image after image); a sign (sgn, sgn2: +-1) multiplies a sum once,
+      ! not every term, which is exact
       l_drho = 0.0_rk
       l_acc = 0.0_rk
       l_xsph = 0.0_rk
       l_drho(1) = drho_i
-      l_acc(1, :) = acc_i
-      l_xsph(1, :) = xsph_i
+      l_acc(1, :) = -sgn * acc_i
+      l_xsph(1, :) = -sgn * xsph_i
       !GCC$ novector
       do k0 = 0, mp - lanes, lanes
         do l = 1, lanes
@@ -322,15 +323,15 @@ do i = 1, n
         end do
         do a = 1, ndim
           do l = 1, lanes
-            l_acc(l, a) = l_acc(l, a) - sgn(a) * t_acc(k0 + l, a)
-            l_xsph(l, a) = l_xsph(l, a) - sgn(a) * t_xsph(k0 + l, a)
+            l_acc(l, a) = l_acc(l, a) + t_acc(k0 + l, a)
+            l_xsph(l, a) = l_xsph(l, a) + t_xsph(k0 + l, a)
           end do
         end do
       end do
       drho_i = sum(l_drho(:))
       do a = 1, ndim
-        acc_i(a) = sum(l_acc(:, a))
-        xsph_i(a) = sum(l_xsph(:, a))
+        acc_i(a) = -sgn(a) * sum(l_acc(:, a))
+        xsph_i(a) = -sgn(a) * sum(l_xsph(:, a))
       end do
       if (pair_kind >= pair_sps_stress) then
         ! velocity gradient d u_a / d x_b = sum_j V_j (u_j - u_i)_a d_b W_ij (wall ghost velocity)
@@ -345,8 +346,9 @@ do i = 1, n
           end do
           kb = lanes * (m_f / lanes)
         else
-          l_grad(1, :) = grad_i
+          l_grad(1, :) = -sgn2 * grad_i
         end if
+        ! (the lanes sum V_j (u_i - u_j)_a d_b W; the sign, -sgn2, is applied to the sums)
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           if (k0 == kb) l_gu = l_grad
@@ -356,8 +358,8 @@ do i = 1, n
             end do
             do a = 1, ndim
               do l = 1, lanes
-                l_grad(l, a + ndim * (b - 1)) = l_grad(l, a + ndim * (b - 1)) + sgn2(a + ndim * (b - 1)) &
-                                                * (-n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1))
+                l_grad(l, a + ndim * (b - 1)) = l_grad(l, a + ndim * (b - 1)) &
+                                                + n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1)
               end do
             end do
           end do
@@ -376,7 +378,7 @@ do i = 1, n
               do a = 1, ndim
                 do l = 1, lanes
                   l_gu(l, a + ndim * (b - 1)) = l_gu(l, a + ndim * (b - 1)) + n_fluid(k0 + l) &
-                    * (sgn2(a + ndim * (b - 1)) * (-n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1)))
+                    * (n_vol(k0 + l) * (vi(a) - n_vvisc(k0 + l, a)) * l_gw(l, 1))
                 end do
               end do
             end do
@@ -384,13 +386,13 @@ do i = 1, n
           do b = 1, ndim
             do a = 1, ndim
               k = a + ndim * (b - 1)
-              grad_i(k) = grad_i(k) + sum(l_grad(:, k))
-              grad_u(a, b) = grad_u(a, b) + sum(l_gu(:, k))
+              grad_i(k) = grad_i(k) - sgn2(k) * sum(l_grad(:, k))
+              grad_u(a, b) = grad_u(a, b) - sgn2(k) * sum(l_gu(:, k))
             end do
           end do
         else
           do a = 1, ndim * ndim
-            grad_i(a) = sum(l_grad(:, a))
+            grad_i(a) = -sgn2(a) * sum(l_grad(:, a))
           end do
         end if
       end if
@@ -460,10 +462,10 @@ do i = 1, n
         l_gn = 0.0_rk
         l_div = 0.0_rk
         l_grho = 0.0_rk
-        l_gc(1, :) = grad_c
-        l_gn(1, :) = grad_n
+        l_gc(1, :) = sgn * grad_c
+        l_gn(1, :) = sgn * grad_n
         l_div(1) = div_r
-        l_grho(1, :) = grad_rho
+        l_grho(1, :) = sgn * grad_rho
         !GCC$ novector
         do k0 = 0, mp - lanes, lanes
           do l = 1, lanes
@@ -475,7 +477,7 @@ do i = 1, n
           end do
           do a = 1, ndim
             do l = 1, lanes
-              l_gw(l, a) = sgn(a) * (t_f(k0 + l) * drl(k0 + l, a))
+              l_gw(l, a) = t_f(k0 + l) * drl(k0 + l, a)
               l_gc(l, a) = l_gc(l, a) + l_t(l) * l_gw(l, a)
               l_gn(l, a) = l_gn(l, a) + n_vol(k0 + l) * l_gw(l, a)
               l_grho(l, a) = l_grho(l, a) + l_vj(l) * (n_rho(k0 + l) - rho_i) * l_gw(l, a)
@@ -484,9 +486,9 @@ do i = 1, n
         end do
         div_r = sum(l_div(:))
         do a = 1, ndim
-          grad_c(a) = sum(l_gc(:, a))
-          grad_n(a) = sum(l_gn(:, a))
-          grad_rho(a) = sum(l_grho(:, a))
+          grad_c(a) = sgn(a) * sum(l_gc(:, a))
+          grad_n(a) = sgn(a) * sum(l_gn(:, a))
+          grad_rho(a) = sgn(a) * sum(l_grho(:, a))
         end do
         if (.not. split_grad) then
           ! the fluid's velocity gradient (with the SPS gradient over a fluid-first list it was
