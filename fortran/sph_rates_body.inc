@@ -63,7 +63,7 @@ integer :: m_f, kb
 integer :: jl(g%max_nb + lanes - 1)
 real(rk) :: drl(g%max_nb + lanes - 1, ndim), r2l(g%max_nb + lanes - 1), t_drho(g%max_nb + lanes - 1), &
             t_acc(g%max_nb + lanes - 1, ndim), t_xsph(g%max_nb + lanes - 1, ndim), t_f(g%max_nb + lanes - 1), &
-            t_vmax(g%max_nb + lanes - 1), ddt, drho_h
+            t_vmax(g%max_nb + lanes - 1), t_ie(g%max_nb + lanes - 1), ddt, drho_h
 ! the neighbours' fields gathered into their list slots (the pair pass's only indirect loads);
 ! n_fluid is 1 for a fluid neighbour, 0 for a wall or a padding slot
 real(rk) :: n_vel(g%max_nb + lanes - 1, ndim), n_vvisc(g%max_nb + lanes - 1, ndim), n_mass(g%max_nb + lanes - 1), &
@@ -100,7 +100,7 @@ split_grad = do_shift .and. pair_kind >= pair_sps_stress .and. g%fluid_first
 !$omp   private(n_vel, n_vvisc, n_mass, n_rho, n_pr, n_vol, n_fluid, n_sound, n_nu_t, n_tau, n_strain) &
 !$omp   private(k0, l, mp, l_drho, l_acc, l_xsph, l_grad, l_pg, l_ps, l_kgc, l_num, l_den, l_gc, l_gn, l_div, l_gu) &
 !$omp   private(l_grho, l_gw, l_vj, l_t, l_s) &
-!$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, &
+!$omp   private(i, j, k, m, image, k_lo, k_hi, sgn, jl, drl, r2l, t_drho, t_acc, t_xsph, t_vmax, t_ie, &
 !$omp           xi, vi, drp, dv, dvv, gradw, acc_i, xsph_i, drho_i, vmax_i, &
 !$omp           r2p, r, q, w, f, kq_t, kq_t3, rho_i, pr_i, c_i, vdotr, inv_rho_bar, coef, mu, lam, nu_pair, inv_r2eta, &
 !$omp           seam_i)
@@ -245,6 +245,7 @@ do i = 1, n
           t_xsph(k, a) = (n_mass(k) * w * inv_rho_bar) * dv(a)
         end do
         t_vmax(k) = vdotr * inv_r2eta
+        t_ie(k) = inv_r2eta
         t_f(k) = f
         t_w(k) = w
       end do
@@ -301,7 +302,7 @@ do i = 1, n
         do k = 1, m
           drho_h = real(prm%rho0_g_over_c2, rk) * drl(k, ndim)        ! rho^H_j - rho^H_i = rho0 g (z_i - z_j) / c0^2
           ddt = real(prm%delta_h_c0, rk) * 2.0_rk * (n_rho(k) - rho_i - drho_h) * (-t_f(k) * r2l(k)) &
-                / (r2l(k) + real(prm%eta2, rk)) * n_vol(k)
+                * t_ie(k) * n_vol(k)
           t_drho(k) = t_drho(k) + ddt * n_fluid(k)
         end do
       end if
