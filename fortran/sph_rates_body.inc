@@ -343,7 +343,7 @@ do i = 1, n
           ! shifting's gradient (l_gu, taken there; group kb's fluid slots are added below)
           m_f = 0
           do k = 1, m
-            m_f = m_f + nint(n_fluid(k))
+            m_f = m_f + merge(1, 0, n_fluid(k) > 0.5_rk)
           end do
           kb = lanes * (m_f / lanes)
         else
