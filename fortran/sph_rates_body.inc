@@ -56,7 +56,7 @@ logical :: do_avg, do_shift, walk_seam_rule
 ! partial sum of the SPS velocity gradient, its first m_f slots (the fluid ones); kb: the first
 ! lane group that may hold a wall slot
 logical :: split_grad
-integer :: m_f, kb
+integer :: m_f, kb, kf_lo, kf_hi, kf_mid
 ! per-thread scratch of the passes, one slot per list entry, component-major (structure of arrays)
 ! so that the pair pass reads and writes unit-stride data and the compiler vectorises it; the
 ! slots past the m pairs, up to a multiple of `lanes`, hold zero-weight padding
@@ -93,7 +93,8 @@ split_grad = do_shift .and. pair_kind >= pair_sps_stress .and. g%fluid_first
 !$omp parallel do default(none) schedule(static, 32) &
 !$omp   shared(n, pos, vel, vel_visc, rho, mass, vol, p_over_rho2, sound, kind, pf, g, ker, prm, acc, drho, xsph, visc_rate, &
 !$omp          sps_tau, nu_t, vel_grad, period, inv_period, sa, sc, diff_form, strain, strain_avg, shift_out, &
-!$omp          do_avg, do_shift, walk_seam_rule, sps_nl, do_nl, split_grad) private(dr, r2, nu_t_i, nl_i, m_f, kb) &
+!$omp          do_avg, do_shift, walk_seam_rule, sps_nl, do_nl, split_grad) private(dr, r2, nu_t_i, nl_i) &
+!$omp   private(m_f, kb, kf_lo, kf_hi, kf_mid) &
 !$omp   private(num_s, den_s, grad_c, grad_n, grad_u, grad_rho, div_r, shift, nrm, len_n, len_s) &
 !$omp   private(pg_i, kgc_i, vol_j, ps_i, det_i, wdiff, t_w) &
 !$omp   private(a, b, tau_i, grad_i, sgn2, stress, t_f, ddt, drho_h, keep, img) &
@@ -150,19 +151,33 @@ do i = 1, n
       if (do_nl) nl_i = real(sps_nl(:, i), rk) * sgn2
     end if
     if (kind(i) == kind_fluid) then
+      ! over a fluid-first list (g%fluid_first) slots 1..m_f hold the fluid neighbours: a binary
+      ! search for the first wall slot; m_f = 0 (nothing known) over a list in sweep order
+      m_f = 0
+      if (g%fluid_first) then
+        kf_lo = 1
+        kf_hi = m + 1
+        do while (kf_lo < kf_hi)
+          kf_mid = (kf_lo + kf_hi) / 2
+          if (kind(jl(kf_mid)) == kind_fluid) then
+            kf_lo = kf_mid + 1
+          else
+            kf_hi = kf_mid
+          end if
+        end do
+        m_f = kf_lo - 1
+      end if
       ! @slots-gather-begin (the generator drops this loop where the table says direct_reads)
       ! pass 1: the neighbours' fields into their slots, from their packed records
       do k = 1, m
         j = jl(k)
         do a = 1, ndim
           n_vel(k, a) = pf(a, j)
-          n_vvisc(k, a) = pf(ndim + a, j)
         end do
         n_mass(k) = pf(2 * ndim + pf_mass, j)
         n_rho(k) = pf(2 * ndim + pf_rho, j)
         n_pr(k) = pf(2 * ndim + pf_pr, j)
         n_vol(k) = pf(2 * ndim + pf_vol, j)
-        n_fluid(k) = pf(2 * ndim + pf_fluid, j)
         if (pair_kind == pair_artificial) n_sound(k) = pf(2 * ndim + pf_sound, j)
         if (pair_kind >= pair_sps_eddy) then
           n_nu_t(k) = pf(2 * ndim + pf_nu_t, j)
@@ -171,6 +186,19 @@ do i = 1, n
         ! the strain rate that the modified SPS averages (a stale value with the standard SPS)
         if (pair_kind >= pair_sps_stress) n_strain(k) = pf(2 * ndim + pf_strain, j)
       end do
+      ! the velocity that the viscous terms see and the fluid flag: for a known fluid neighbour its
+      ! velocity and 1 (unit-stride copies instead of record loads), from the record otherwise
+      do k = m_f + 1, m
+        j = jl(k)
+        do a = 1, ndim
+          n_vvisc(k, a) = pf(ndim + a, j)
+        end do
+        n_fluid(k) = pf(2 * ndim + pf_fluid, j)
+      end do
+      do a = 1, ndim
+        n_vvisc(1:m_f, a) = n_vel(1:m_f, a)
+      end do
+      n_fluid(1:m_f) = 1.0_rk
       ! @slots-gather-end
       ! pass 2: the pair terms, independent per pair and on unit-stride slots, so the compiler
       ! vectorises it (the same operations in the same order per pair as a scalar loop: bitwise)
@@ -339,12 +367,8 @@ do i = 1, n
         l_grad = 0.0_rk
         kb = -1
         if (split_grad) then
-          ! the fluid slots come first: the lane sums before group kb are the fluid's alone, the
-          ! shifting's gradient (l_gu, taken there; group kb's fluid slots are added below)
-          m_f = 0
-          do k = 1, m
-            m_f = m_f + merge(1, 0, n_fluid(k) > 0.5_rk)
-          end do
+          ! the fluid slots come first (1..m_f): the lane sums before group kb are the fluid's
+          ! alone, the shifting's gradient (l_gu, taken there; group kb's fluid slots are added below)
           kb = lanes * (m_f / lanes)
         else
           l_grad(1, :) = -sgn2 * grad_i
