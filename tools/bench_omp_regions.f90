@@ -2,7 +2,8 @@
 !> the 2D condition case's two-thread speed-up (docs/performance.md): 100 000 regions over a cheap
 !> loop of 2 480 entries (the 2D case's particle count), split in halves (schedule static) and in
 !> chunks of 32 handed out in turn (schedule(static, 32), the neighbour loops' split), and with a
-!> max reduction.
+!> max reduction. The two splits are two loops on purpose: with schedule(runtime) libgomp hands out
+!> the chunks through its dynamic path, which doubles the cost it is meant to measure.
 !>   gfortran -O2 -fopenmp tools/bench_omp_regions.f90 -o /tmp/bench_omp_regions
 !>   OMP_NUM_THREADS=2 /tmp/bench_omp_regions; OMP_NUM_THREADS=1 /tmp/bench_omp_regions
 program bench_omp_regions

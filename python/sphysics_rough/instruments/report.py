@@ -245,12 +245,13 @@ def _secondary_cells(bed: pd.DataFrame, noise: pd.DataFrame, cfg: CaseConfig) ->
 
 
 def _probe_cells_not_resolved(out: dict) -> str:
-    """Why the probes' lateral bed shear gives no cell count, in one sentence."""
+    """Why the probes' lateral bed shear gives no cell count (the report's table cell; its flag
+    prefixes "secondary cells: ")."""
     share = out.get("bed_shear_resolved_share", float("nan"))
     if not share >= RESOLVED_SHARE_MIN:
-        return (f"secondary cells: not counted from the probes (the resolved bed shear is {100 * share:.2g} % of "
+        return (f"not counted from the probes (the resolved bed shear is {100 * share:.2g} % of "
                 f"rho u*^2, below {100 * RESOLVED_SHARE_MIN:.0f} %: the modelled bed shear applies)")
-    return (f"secondary cells: not resolved (the lateral bed shear varies by +-{100 * out['bed_shear_undulation']:.0f} "
+    return (f"not resolved (the lateral bed shear varies by +-{100 * out['bed_shear_undulation']:.0f} "
             f"% rms; no two neighbouring probes stand out of their noise, +-{100 * out['bed_shear_noise']:.0f} %, at 99 %)")
 
 
@@ -316,7 +317,7 @@ def _flags(out: dict, cfg: CaseConfig) -> list[str]:
         flags.append(f"W(r) fit: L0 = {1000 * l0:.3g} mm exceeds half the periodic reach ({500 * reach:g} mm): "
                      "the domain, not the flow, sets it")
     if out.get("secondary_cells_resolved") is False:
-        flags.append(_probe_cells_not_resolved(out))
+        flags.append("secondary cells: " + _probe_cells_not_resolved(out))
     return flags
 
 
@@ -388,7 +389,7 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
         sim = (f"{out['secondary_cells']:.3g} ({out['secondary_sign_changes_probes']} significant sign changes; "
                f"bed shear undulation +-{100 * out['bed_shear_undulation']:.0f} %, noise "
                f"+-{100 * out['bed_shear_noise']:.0f} %)" if out["secondary_cells_resolved"] else
-               _probe_cells_not_resolved(out).removeprefix("secondary cells: "))
+               _probe_cells_not_resolved(out))
         rows.append(("secondary cells across the width", str(m["cells"] or "n/a") + " (source, conditions 2 and 8)", sim))
     if "secondary_cells_velocity_resolved" in out:
         span = (f"wall to the symmetry plane ({1000 * out['secondary_span']:.0f} mm), scaled to the flume's width"
