@@ -161,6 +161,7 @@ py.install_sources(
   'python/sphysics_rough/studies/__init__.py',
   'python/sphysics_rough/studies/calibrate.py',
   'python/sphysics_rough/studies/engine.py',
+  'python/sphysics_rough/studies/ensembles.py',
   'python/sphysics_rough/studies/stability.py',
   'python/sphysics_rough/studies/sweep.py',
   'python/sphysics_rough/studies/tradeoff.py',

@@ -4,6 +4,7 @@ with a subcommand per job. Each subcommand is its module's own command line, so
 
     sphysics-rough run condition8 [--dim 3] [--until 20] ...   (the case runner; `run` may be left out)
     sphysics-rough sweep ...        parameter sweeps on Dask
+    sphysics-rough ensembles ...    compare round-off ensembles (sweeps run with --members N)
     sphysics-rough calibrate ...    calibration on Table 3.1 conditions
     sphysics-rough tradeoff ...     the speed/accuracy study
     sphysics-rough stability ...    the stability edges and their table
@@ -21,6 +22,7 @@ from .version import __version__
 SUBCOMMANDS = {
     "run": ("case", "run a case (a Table 3.1 condition, a TOML file, a named case); --list shows them"),
     "sweep": ("studies.sweep", "sweep case parameters (Dask: local or a scheduler)"),
+    "ensembles": ("studies.ensembles", "compare round-off ensembles (sweeps run with --members N)"),
     "calibrate": ("studies.calibrate", "calibrate a parameter on some conditions and predict the others"),
     "tradeoff": ("studies.tradeoff", "measure the speed/accuracy trade of resolution, kernel and time step"),
     "stability": ("studies.stability", "run the stability edges (extreme parameters) and tabulate the outcomes"),

@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 
 from . import uniform_flow
+from ..core import io
 from ..model.config import CaseConfig
 
 NAN = float("nan")
@@ -49,7 +50,9 @@ METRICS: dict[str, tuple[tuple[str, ...], Callable[[RunContext], dict]]] = {}
 LABELS = {"bulk_u": "bulk velocity U [m/s]", "bulk_u_error": "U / U(Table 3.1) - 1",
           "u_star": "u*_total [m/s]", "profile_rmse": "profile RMSE vs rough log law [m/s]",
           "profile_rmse_rel": "profile RMSE / U(Table 3.1)",
-          "profile_rmse_core_rel": "profile RMSE over 0.1-0.9 h / U(Table 3.1)", "particle_steps_per_s": "particle-steps/s"}
+          "profile_rmse_core_rel": "profile RMSE over 0.1-0.9 h / U(Table 3.1)",
+          "bed_w_rms": "rms w in the bed layer (0-0.2 h) [m/s]", "bed_w_rms_rel": "rms w in the bed layer / u*",
+          "particle_steps_per_s": "particle-steps/s"}
 
 
 def metric(*columns: str):
@@ -131,3 +134,33 @@ def log_law_profile_rmse(ctx: RunContext) -> dict:
     ok = scale > 0 and math.isfinite(scale)
     return {"profile_rmse": rmse, "profile_rmse_rel": rmse / scale if ok else NAN,
             "profile_rmse_core_rel": rmse_core / scale if ok else NAN}
+
+
+BED_LAYER = 0.2     # the bed layer of bed_w_rms: 0 < y <= 0.2 h above the datum
+
+
+@metric("bed_w_rms", "bed_w_rms_rel")
+def bed_layer_vertical_fluctuation(ctx: RunContext) -> dict:
+    """RMS vertical velocity [m/s] of the fluid particles in the bed layer 0 < y <= 0.2 h above
+    the datum, over the snapshots of the averaging window (each snapshot's fluctuation about its
+    own layer mean); _rel divides by u* (Table 3.1's, else sqrt(g h S)). It tells whether the
+    canopy-top eddies grew: in 2D condition 8 about 0.02 m/s (0.4 u*) with them and 0.002 without
+    them (docs/ensembles.md), and a run's U depends on which."""
+    cfg = ctx.config
+    if not _is_channel(cfg):
+        return {"bed_w_rms": NAN, "bed_w_rms_rel": NAN}
+    squares, count = 0.0, 0
+    for t, df in io.snapshot_frames(ctx.run_dir):
+        if t < ctx.average_from - 1e-12 or (ctx.average_to is not None and t > ctx.average_to + 1e-12):
+            continue
+        height = df.z.to_numpy() - cfg.datum
+        w = df.w.to_numpy()[(df.kind.to_numpy() == 0) & (height > 0) & (height <= BED_LAYER * cfg.geometry.fill_depth)]
+        if len(w) > 1:
+            squares += float(np.sum((w - w.mean()) ** 2))
+            count += len(w)
+    if count == 0:
+        raise ValueError("no fluid particle in the bed layer in the averaging window")
+    rms = math.sqrt(squares / count)
+    fl = cfg.flow
+    u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
+    return {"bed_w_rms": rms, "bed_w_rms_rel": rms / u_star if u_star > 0 else NAN}

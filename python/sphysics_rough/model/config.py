@@ -269,6 +269,10 @@ class FlowConfig(_Section):
     measured_ks: float = _field(0.0, lo=0.0, hi=1.0, doc="reported ks [m]")
     measured_q: float = _field(0.0, lo=0.0, hi=10.0, doc="reported discharge Q [m3/s]")
     condition: int = _field(0, lo=0, hi=8, doc="Table 3.1 condition number (0: none)")
+    realisation: int = _field(0, lo=0, hi=2**31 - 1,
+                              doc="member of a round-off ensemble: 0 the initial state as built; k >= 1 adds a "
+                                  "seeded (seed k) velocity perturbation of 1e-9 m/s to the fluid, which a "
+                                  "turbulent flow grows into another realisation (docs/ensembles.md)")
 
 
 @dataclass

@@ -219,6 +219,25 @@ GENERATORS = {"box_tank": box_tank, "dambreak": dambreak, "periodic_channel": pe
               "rough_channel": rough_channel}
 
 
+# The velocity perturbation of an ensemble member [m/s]: about 1e-9 of a flume's speeds, far below
+# anything measured and far above the velocities' round-off (1e-17 m/s), so that the members of
+# a turbulent flow part within a few seconds (docs/ensembles.md) while a laminar one stays put.
+REALISATION_AMPLITUDE = 1e-9
+
+
+def perturb_realisation(ps: ParticleSet, realisation: int) -> ParticleSet:
+    """Member ``realisation`` of a round-off ensemble: every fluid velocity component plus a
+    uniform random value in [-1, 1) x REALISATION_AMPLITUDE, from a generator seeded with the
+    member's number (the same member is the same run everywhere). Member 0 is unchanged."""
+    if realisation == 0:
+        return ps
+    fluid = ps.kind == FLUID
+    rng = np.random.Generator(np.random.PCG64(realisation))
+    noise = 2.0 * rng.random((int(fluid.sum()), ps.vel.shape[1])) - 1.0
+    ps.vel[fluid] += REALISATION_AMPLITUDE * noise
+    return ps
+
+
 def generate(cfg: CaseConfig) -> ParticleSet:
-    """The initial particles of a case, by its geometry type."""
-    return GENERATORS[cfg.geometry.type](cfg)
+    """The initial particles of a case, by its geometry type (and its ensemble member)."""
+    return perturb_realisation(GENERATORS[cfg.geometry.type](cfg), cfg.flow.realisation)

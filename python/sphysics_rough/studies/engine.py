@@ -94,6 +94,20 @@ def write_result(run_dir: str | Path, row: dict) -> None:
     io.write_json(Path(run_dir) / RESULT_FILE, {k: v for k, v in row.items() if k != "diagnostics"}, indent=1)
 
 
+def refresh_metrics(job: "Job", row: dict) -> dict:
+    """A finished job's row with the registry's metrics computed again from its folder (for a
+    metric added after the run), written back to result.json; other rows are returned unchanged."""
+    if row.get("status") != "ok" or job.run_dir is None:
+        return row
+    run_dir = Path(job.run_dir)
+    cfg = CaseConfig.from_dict(job.config)
+    diag = io.read_diagnostics(run_dir)
+    ctx = metrics.RunContext(cfg, run_dir, diag, average_from=job.average_fraction * float(diag.time.iloc[-1]))
+    row = {**row, **metrics.compute_metrics(ctx)}
+    write_result(run_dir, row)
+    return row
+
+
 # -- one job ---------------------------------------------------------------------------------------
 _CORE_LOCK = threading.Lock()   # the Fortran core is one per process: one run at a time in it
 

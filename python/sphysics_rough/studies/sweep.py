@@ -4,6 +4,7 @@ results table and figures.
     python -m sphysics_rough.studies.sweep condition8 --set bed.drag_cd=0.3,0.5,0.76,1.0
     python -m sphysics_rough.studies.sweep condition8 --quick --until 2 --set bed.drag_cd=0.5,1 --set geometry.dx=0.01,0.02
     python -m sphysics_rough.studies.sweep --file my_sweep.toml --scheduler tcp://head:8786
+    python -m sphysics_rough.studies.sweep condition8 --members 4 --set bed.drag_cd=0.3,0.76   # ensembles
 
 Parameters are the dotted names of the case file (``bed.drag_cd``, ``physics.sps_blend``,
 ``geometry.dx``, ...; ``roughness.cd`` is accepted for ``bed.drag_cd``); the key ``case`` sweeps
@@ -17,6 +18,10 @@ Runs execute as Dask tasks: on a LocalCluster of worker *processes* (the Fortran
 state, so one run per process at a time) sized so that workers x OpenMP threads per run = cores,
 or on an existing cluster (``scheduler=ADDRESS``; its workers must see OUT at the same path and
 should run one thread each). Results are bitwise independent of where a run executes.
+
+A turbulent run is one realisation of a chaotic flow: ``--members N`` runs each point N times,
+from initial states that differ by 1e-9 m/s (``flow.realisation``), and adds
+``OUT/TABLE_ensemble.parquet|csv`` (mean, sd and standard error of each metric per point).
 
 Outputs: ``OUT/TABLE.parquet`` and ``OUT/TABLE.csv`` (one row per run: parameters, hash, status,
 error, wall time, particle-steps/s and the metrics of :mod:`sphysics_rough.instruments.metrics`), rewritten
@@ -42,6 +47,7 @@ from .. import cli
 from ..core import io
 from ..instruments import metrics
 from . import engine as studies
+from .ensembles import MEMBER_AXIS, ensemble_frame
 from ..model.cases import load_case
 from ..model.config import CaseConfig
 
@@ -117,16 +123,29 @@ def _apply_raw(data: dict, overrides: dict) -> dict:
     return data
 
 
+# parameters added after sweeps were first recorded, with the value that means "as before": left out
+# of the hash at that value, so that the runs recorded before them keep their hashes (and are not rerun)
+_HASH_OMITS_AT = {("flow", "realisation"): 0}
+
+
 def _run_dict(data: dict) -> dict:
     """The part of a configuration dictionary that determines a run (not [quick] or [presets])."""
     return {k: data[k] for k in TOP_LEVEL + SECTIONS}
+
+
+def _hashed_dict(data: dict) -> dict:
+    run = json.loads(json.dumps(_run_dict(data)))
+    for (section, key), neutral in _HASH_OMITS_AT.items():
+        if run.get(section, {}).get(key, neutral) == neutral:
+            run.get(section, {}).pop(key, None)
+    return run
 
 
 def config_hash(data: dict | CaseConfig) -> str:
     """16 hex digits of the SHA-256 of the canonical JSON of a full configuration."""
     if isinstance(data, CaseConfig):
         data = data.to_dict()
-    text = json.dumps(_run_dict(data), sort_keys=True, separators=(",", ":"))
+    text = json.dumps(_hashed_dict(data), sort_keys=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 
 
@@ -199,19 +218,37 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
           dim: int | None = None, until: float | None = None, output_every: float | None = None,
           threads: int = 1, workers: int | None = None, scheduler: str | None = None, client=None,
           retry_failed: bool = False, average_fraction: float = 0.5, table: str = "results",
-          figures: bool = True, progress: bool = True) -> pd.DataFrame:
+          figures: bool = True, progress: bool = True, members: int | None = None,
+          refresh_metrics: bool = False) -> pd.DataFrame:
     """Runs every combination of ``grid`` over ``case`` and returns the results table (one row
     per run, in grid order; also written to OUT/TABLE.parquet and .csv).
 
     ``until``/``output_every`` set time.end_time/time.output_every of every run; ``threads`` is
     the OpenMP threads per run; metrics average over the last (1 - average_fraction) of each run.
     Runs execute on ``client``, else on the cluster at ``scheduler``, else on a LocalCluster of
-    ``workers`` processes. The frame's ``attrs["submitted"]`` is the number of runs executed."""
+    ``workers`` processes. The frame's ``attrs["submitted"]`` is the number of runs executed.
+
+    ``refresh_metrics`` computes the metrics of the recorded runs again from their folders (a
+    metric registered after they ran gets its column) without running them again.
+
+    ``members = N`` runs every point as an ensemble of N realisations (``flow.realisation`` 0 ..
+    N-1: round-off-sized perturbations of the initial velocity, which a turbulent flow grows into
+    different realisations); the table then also has OUT/TABLE_ensemble.parquet|csv (mean,
+    standard deviation and standard error of every metric over the members of each point, see
+    :func:`ensemble_frame`) and the figures show the members' mean +- one standard deviation."""
     if not (0.0 <= average_fraction < 1.0):
         raise ValueError(f"average_fraction = {average_fraction!r} is out of range: must be in [0, 1)")
     if threads < 1:
         raise ValueError(f"threads = {threads!r} is out of range: must be >= 1")
     fixed = dict(fixed or {})
+    grid = dict(grid)
+    if members is not None:
+        if isinstance(members, bool) or not isinstance(members, int) or members < 1:
+            raise ValueError(f"members = {members!r} is out of range: must be an integer >= 1 "
+                             f"(the realisations of each point)")
+        if any(resolve_name(k) == MEMBER_AXIS for k in list(grid) + list(fixed)):
+            raise ValueError(f"give either members or a {MEMBER_AXIS} axis, not both")
+        grid[MEMBER_AXIS] = list(range(members))
     if until is not None:
         fixed["time.end_time"] = until
     if output_every is not None:
@@ -231,6 +268,8 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     # a recorded row stands if it succeeded, or failed and the sweep does not retry failures
     accepted = (lambda job, row: row.get("status") == "ok" or not retry_failed)
     done_before = studies.recorded(jobs, accepted)
+    if refresh_metrics:
+        done_before = {k: studies.refresh_metrics(jobs[k], row) for k, row in done_before.items()}
     todo = {job.hash for k, job in enumerate(jobs) if k not in done_before}
 
     def write_table():
@@ -243,6 +282,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
         if job.hash in todo:
             write_table()
 
+    rows.update({jobs[k].hash: row for k, row in done_before.items()})   # on disk at once, not "pending"
     for h in todo:
         rows[h] = {"hash": h, "status": "pending", "error": ""}
     write_table()
@@ -254,6 +294,8 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
                       done=accepted, on_row=on_row, progress=progress)
     frame = write_table()
     frame.attrs["submitted"] = sum(1 for job in jobs if job.hash in todo and not job.error)
+    if MEMBER_AXIS in param_names:
+        write_table_files(ensemble_frame(frame, param_names), out / f"{table}_ensemble")
     if figures:
         plot_sweep(frame, param_names, out / "figures")
     return frame
@@ -293,7 +335,10 @@ def write_table_files(frame: pd.DataFrame, stem: Path) -> list[Path]:
 # -- figures ------------------------------------------------------------------------------------------
 def plot_sweep(frame: pd.DataFrame, param_names: list[str], folder: Path) -> list[Path]:
     """Each metric (and the throughput) against each swept parameter; with several swept
-    parameters, one line per combination of the others. Failed runs are left out."""
+    parameters, one line per combination of the others. With an ensemble axis
+    (``flow.realisation``) each point is the members' mean +- one standard deviation, the members
+    drawn small beside it; an ensemble of one setting is drawn member by member around its mean.
+    Failed runs are left out."""
     from ..instruments import plotting
 
     ok = frame[frame.status == "ok"]
@@ -302,27 +347,45 @@ def plot_sweep(frame: pd.DataFrame, param_names: list[str], folder: Path) -> lis
         return out
     columns = [c for c in metrics.metric_columns() + ["particle_steps_per_s"]
                if c in ok and ok[c].notna().any() and not c.endswith("_measured")]
-    swept = [p for p in param_names if ok[p].nunique() > 1] or param_names[:1]
+    ensemble = MEMBER_AXIS in param_names and ok[MEMBER_AXIS].nunique() > 1
+    names = [p for p in param_names if p != MEMBER_AXIS] if ensemble else param_names
+    swept = [p for p in names if ok[p].nunique() > 1] or names[:1] or [MEMBER_AXIS]
     for param in swept:
-        others = [p for p in param_names if p != param and ok[p].nunique() > 1]
+        others = [p for p in names if p != param and ok[p].nunique() > 1]
         numeric = pd.api.types.is_numeric_dtype(ok[param])
+        values = sorted(ok[param].unique()) if numeric else list(dict.fromkeys(ok[param]))
+        where = {v: (v if numeric else k) for k, v in enumerate(values)}
         groups = ok.groupby(others, sort=False) if others else [((), ok)]
         for col in columns:
             fig, ax = plotting.subplots(figsize=(5.5, 3.8))
             for key, g in groups:
-                g = g.sort_values(param) if numeric else g
-                x = g[param] if numeric else np.arange(len(g))
                 key = key if isinstance(key, tuple) else (key,)
                 label = ", ".join(f"{o} = {v}" for o, v in zip(others, key)) or None
-                ax.plot(x, g[col], "o-", label=label)
-                if not numeric:
-                    ax.set_xticks(np.arange(len(g)), [str(v) for v in g[param]])
+                if ensemble and param != MEMBER_AXIS:
+                    stats = g.groupby(param, sort=False)[col].agg(["mean", "std", "count"])
+                    stats = stats.loc[[v for v in values if v in stats.index]]
+                    x = np.array([where[v] for v in stats.index], dtype=float)
+                    bars = ax.errorbar(x, stats["mean"], yerr=stats["std"].fillna(0.0), fmt="o-", capsize=3,
+                                       label=(label + ", " if label else "") + "mean +- sd of the members")
+                    ax.plot([where[v] for v in g[param]], g[col], ".", color=bars[0].get_color(), alpha=0.35)
+                else:   # (members are samples, not a trend: no line between them)
+                    g = g.sort_values(param) if numeric else g
+                    ax.plot([where[v] for v in g[param]], g[col], "o" if param == MEMBER_AXIS else "o-",
+                            label=label)
+                if param == MEMBER_AXIS and len(g) > 1:
+                    mean, sd = g[col].mean(), g[col].std(ddof=1)
+                    ax.axhline(mean, color="0.3", lw=0.8, label=f"mean {mean:.4g}, sd {sd:.2g}")
+                    ax.axhspan(mean - sd, mean + sd, color="0.5", alpha=0.15)
+            if not numeric:
+                ax.set_xticks(np.arange(len(values)), [str(v) for v in values])
+            elif param == MEMBER_AXIS:
+                ax.set_xticks(values)
             measured = ok.bulk_u_measured.dropna().unique() if "bulk_u_measured" in ok else []
             if col == "bulk_u" and len(measured) == 1:
                 ax.axhline(measured[0], color="k", ls="--", lw=0.8, label=f"Table 3.1: U = {measured[0]:g} m/s")
             if col == "bulk_u_error":
                 ax.axhline(0.0, color="k", lw=0.6)
-            ax.set_xlabel(param)
+            ax.set_xlabel(param + (" (ensemble member)" if param == MEMBER_AXIS else ""))
             ax.set_ylabel(metrics.LABELS.get(col, col))
             ax.grid(alpha=0.3)
             if ax.get_legend_handles_labels()[0]:
@@ -344,7 +407,7 @@ def _flatten(table: dict, prefix: str = "") -> dict:
 
 
 SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "threads", "workers",
-                   "out", "scheduler", "average_fraction", "set", "grid"}
+                   "out", "scheduler", "average_fraction", "members", "set", "grid"}
 
 
 # the types of a sweep file's top-level options (TOML: true/false, integers, numbers, strings)
@@ -352,7 +415,7 @@ _SWEEP_FILE_TYPES = {
     "quick": ((bool,), "true or false (a TOML boolean, without quotes)"), "preset": ((str,), "a string"),
     "dim": ((int,), "the integer 2 or 3"), "until": ((int, float), "a number [s]"),
     "output_every": ((int, float), "a number [s]"), "threads": ((int,), "an integer"),
-    "workers": ((int,), "an integer"), "out": ((str,), "a string (a folder)"),
+    "workers": ((int,), "an integer"), "members": ((int,), "an integer"), "out": ((str,), "a string (a folder)"),
     "scheduler": ((str,), "a string (an address)"), "average_fraction": ((int, float), "a number in [0, 1)"),
     "case": ((str, list), "a case name or a list of them"),
 }
@@ -360,7 +423,7 @@ _SWEEP_FILE_TYPES = {
 
 def load_sweep_file(path: str | Path) -> dict:
     """A TOML sweep definition: top-level options (case, quick, preset, dim, until, output_every,
-    threads, workers, out, scheduler, average_fraction), [grid] (name = [values]) and [set]
+    threads, workers, out, scheduler, average_fraction, members), [grid] (name = [values]) and [set]
     (fixed overrides); names dotted ("bed.drag_cd" = [...]) or as sub-tables ([grid.bed]). A grid
     value is the list of values of its axis (a list parameter takes a list of lists)."""
     with open(path, "rb") as fh:
@@ -372,7 +435,7 @@ def load_sweep_file(path: str | Path) -> dict:
     for key, (kinds, want) in _SWEEP_FILE_TYPES.items():
         if key in data and (isinstance(data[key], bool) and bool not in kinds or not isinstance(data[key], kinds)):
             raise ValueError(f"sweep file {path}: {key} = {data[key]!r} must be {want}")
-    for key in ("threads", "workers"):
+    for key in ("threads", "workers", "members"):
         if key in data and data[key] < 1:
             raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be an integer >= 1")
     if "dim" in data and data["dim"] not in (2, 3):
@@ -420,9 +483,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--table", default="results", help="name of the results table files (default results)")
     ap.add_argument("--average-fraction", type=float, default=None,
                     help="metrics average from this fraction of each run's end time (default 0.5)")
+    ap.add_argument("--members", type=int, default=None, metavar="N",
+                    help="run every point as an ensemble of N realisations (flow.realisation 0..N-1) and "
+                         "add the ensemble table (mean, sd, sem of every metric)")
+    ap.add_argument("--refresh-metrics", action="store_true",
+                    help="compute the metrics of the recorded runs again (a metric added since they ran)")
     ap.add_argument("--no-figures", action="store_true", help="no figures")
     args = ap.parse_args(argv)
-    for flag, value in (("--threads", args.threads), ("--workers", args.workers)):
+    for flag, value in (("--threads", args.threads), ("--workers", args.workers), ("--members", args.members)):
         if value is not None and value < 1:
             ap.error(f"{flag} {value} is out of range: must be an integer >= 1")
     try:
@@ -436,8 +504,10 @@ def main(argv: list[str] | None = None) -> int:
             key, value = _split_assignment(item)
             fixed[key] = cli.parse_value(value)
         case = args.case or spec.get("case")
-        if not grid:
-            raise ValueError("nothing to sweep: give at least one --set KEY=V1,V2,... (or a [grid] in --file)")
+        members = args.members if args.members is not None else spec.get("members")
+        if not grid and members is None:
+            raise ValueError("nothing to sweep: give at least one --set KEY=V1,V2,... (or a [grid] in --file), "
+                             "or --members N")
         name = case if isinstance(case, str) else "cases"
         out = args.out or Path(spec.get("out", Path("runs") / f"sweep-{Path(str(name)).stem}"))
         frame = sweep(case, grid, fixed=fixed, out=out,
@@ -448,9 +518,11 @@ def main(argv: list[str] | None = None) -> int:
                       threads=args.threads or spec.get("threads", 1),
                       workers=args.workers or spec.get("workers"),
                       scheduler=args.scheduler or spec.get("scheduler"), retry_failed=args.retry_failed,
+                      refresh_metrics=args.refresh_metrics,
                       average_fraction=(args.average_fraction if args.average_fraction is not None
                                         else spec.get("average_fraction", 0.5)),
-                      table=args.table, figures=not args.no_figures, progress=not args.no_progress)
+                      table=args.table, figures=not args.no_figures, progress=not args.no_progress,
+                      members=members)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -461,6 +533,17 @@ def main(argv: list[str] | None = None) -> int:
     for err in frame.loc[frame.status == "failed", ["hash", "error"]].itertuples():
         print(f"failed {err.hash}: {err.error}")
     print(f"table: {Path(out).resolve() / args.table}.parquet|csv")
+    if members is not None:
+        params = list(frame.columns[:frame.columns.get_loc("case_name")])
+        names = [c for c in params if c != MEMBER_AXIS]
+        ens = ensemble_frame(frame, params)
+        print("ensemble (mean +- sd over the members):")
+        for rec in ens.to_dict("records"):
+            point = ", ".join(f"{n} = {rec[n]}" for n in names) or "the case"
+            stats = ", ".join(f"{c} {rec[c + '_mean']:.4g} +- {rec[c + '_sd']:.2g}"
+                              for c in ("bulk_u", "bulk_u_error", "u_star", "profile_rmse") if c + "_mean" in rec)
+            print(f"  {point} ({rec['members']} members): {stats}")
+        print(f"ensemble table: {Path(out).resolve() / args.table}_ensemble.parquet|csv")
     return 0 if (frame.status == "ok").all() else 1
 
 
