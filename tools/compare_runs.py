@@ -25,7 +25,7 @@ import pandas as pd
 from sphysics_rough.core import io
 from sphysics_rough.instruments import metrics, report, uniform_flow
 from sphysics_rough.model.config import CaseConfig
-from sphysics_rough.instruments.plotting import save_figure, subplots
+from sphysics_rough.instruments.plotting import frame_bulk_u_and_profiles, save_figure, subplots
 
 ROWS = [
     ("dim", "dimension", "{:.0f}"),
@@ -95,23 +95,7 @@ def figure(runs: list[Path], labels: list[str], t_from: float, t_to: float | Non
         prof = uniform_flow.mean_velocity_profile(run, cfg, t_from, t_to=t_to)
         prof = prof[(prof.y > 0) & (prof.y <= cfg.geometry.fill_depth)]
         a2.plot(prof.u, 1000 * prof.y, "o-", ms=3, label=lab)
-    fl = cfg.flow
-    if fl.measured_u > 0:
-        a1.axhline(fl.measured_u, color="k", ls="--", lw=0.8, label=f"Table 3.1 U = {fl.measured_u:g} m/s")
-    a1.axvspan(t_from, t_to if t_to is not None else a1.get_xlim()[1], color="0.9", zorder=0)
-    a1.set_xlabel("t [s]")
-    a1.set_ylabel("U of the fluid above the datum [m/s]")
-    a1.grid(alpha=0.3)
-    a1.legend(fontsize=7)
-    y = np.linspace(0.002, cfg.geometry.fill_depth, 60)
-    u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
-    ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
-    a2.plot(uniform_flow.rough_log_law(y, u_star, ks), 1000 * y, "k-", lw=1,
-            label=f"rough log law, u* = {u_star:.3g} m/s, ks = {1000 * ks:g} mm")
-    a2.set_xlabel("mean u over the window (centreline band in 3D) [m/s]")
-    a2.set_ylabel("height above the datum [mm]")
-    a2.grid(alpha=0.3)
-    a2.legend(fontsize=7)
+    frame_bulk_u_and_profiles(a1, a2, cfg, t_from, t_to)
     fig.suptitle(f"{cfg.name}: window t = {t_from:g}-{t_to if t_to is not None else 'end'} s", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)

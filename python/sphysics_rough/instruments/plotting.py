@@ -143,3 +143,30 @@ def plot_uniform_flow(profile: pd.DataFrame, diag: pd.DataFrame, cfg, path: str 
                  f"dx = {cfg.geometry.dx:g} m; datum {cfg.bed.datum_below_crest:g} D below the crest")
     fig.tight_layout()
     return save_figure(fig, path)
+
+
+def frame_bulk_u_and_profiles(a_time, a_profile, cfg, t_from: float, t_to: float | None = None) -> None:
+    """The common frame of the "U(t) | mean velocity profile" figures (tools/compare_runs.py,
+    studies.ensembles), drawn after the runs' lines: Table 3.1's U and the averaging window on the
+    left, the rough log law with Table 3.1's u* and ks (else the case's) on the right, labels,
+    grids and legends."""
+    from . import uniform_flow
+
+    fl = cfg.flow
+    if fl.measured_u > 0:
+        a_time.axhline(fl.measured_u, color="k", ls="--", lw=0.8, label=f"Table 3.1 U = {fl.measured_u:g} m/s")
+    right = a_time.get_xlim()[1]
+    a_time.axvspan(t_from, t_to if t_to is not None else right, color="0.9", zorder=0)
+    a_time.set_xlim(right=right)
+    a_time.set_xlabel("t [s]")
+    a_time.set_ylabel("U of the fluid above the datum [m/s]")
+    y = np.linspace(0.002, cfg.geometry.fill_depth, 60)
+    u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
+    ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
+    a_profile.plot(uniform_flow.rough_log_law(y, u_star, ks), 1000 * y, "k-", lw=1,
+                   label=f"rough log law, u* = {u_star:.3g} m/s, ks = {1000 * ks:g} mm")
+    a_profile.set_xlabel("mean u over the window (centreline band in 3D) [m/s]")
+    a_profile.set_ylabel("height above the datum [mm]")
+    for ax in (a_time, a_profile):
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)

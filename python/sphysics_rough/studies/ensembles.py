@@ -154,7 +154,7 @@ def figure(points: dict[str, pd.DataFrame], path: Path, t_from: float | None = N
     of the members' profiles, against the rough log law."""
     from ..core import io
     from ..instruments import uniform_flow
-    from ..instruments.plotting import save_figure, subplots
+    from ..instruments.plotting import frame_bulk_u_and_profiles, save_figure, subplots
     from ..model.config import CaseConfig
 
     fig, (a1, a2) = subplots(1, 2, figsize=(11, 4.2))
@@ -180,25 +180,7 @@ def figure(points: dict[str, pd.DataFrame], path: Path, t_from: float | None = N
         a2.fill_betweenx(1000 * y, mean - sd, mean + sd, color=colour, alpha=0.2)
     if cfg is None:
         raise ValueError("no finished members to draw")
-    fl = cfg.flow
-    if fl.measured_u > 0:
-        a1.axhline(fl.measured_u, color="k", ls="--", lw=0.8, label=f"Table 3.1 U = {fl.measured_u:g} m/s")
-    right = a1.get_xlim()[1]
-    a1.axvspan(window, right, color="0.9", zorder=0)
-    a1.set_xlim(right=right)
-    a1.set_xlabel("t [s]")
-    a1.set_ylabel("U of the fluid above the datum [m/s]")
-    a1.grid(alpha=0.3)
-    a1.legend(fontsize=7)
-    y = np.linspace(0.002, cfg.geometry.fill_depth, 60)
-    u_star = fl.measured_u_star if fl.measured_u_star > 0 else uniform_flow.uniform_shear_velocity(cfg)
-    ks = fl.measured_ks if fl.measured_ks > 0 else fl.ks
-    a2.plot(uniform_flow.rough_log_law(y, u_star, ks), 1000 * y, "k-", lw=1,
-            label=f"rough log law, u* = {u_star:.3g} m/s, ks = {1000 * ks:g} mm")
-    a2.set_xlabel("mean u over the window (centreline band in 3D) [m/s]")
-    a2.set_ylabel("height above the datum [mm]")
-    a2.grid(alpha=0.3)
-    a2.legend(fontsize=7)
+    frame_bulk_u_and_profiles(a1, a2, cfg, window)
     fig.suptitle(f"{cfg.name}: ensembles, window from t = {window:.3g} s", fontsize=10)
     fig.tight_layout()
     return save_figure(fig, path)
