@@ -15,7 +15,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from sphysics_rough.instruments import analysis, report, uniform_flow
+from sphysics_rough.instruments import analysis, metrics, report, uniform_flow
+from sphysics_rough.model.config import CaseConfig
 from sphysics_rough import cli
 from sphysics_rough.core import export, io
 from sphysics_rough.case import load_case, main as case_main
@@ -111,6 +112,15 @@ def test_summary_report_and_console_give_one_verdict(c8_run):
     assert rep["tau_0_modelled"] > abs(rep["tau_0_resolved"])
     text = (run / "report.md").read_text()
     assert f"Steadiness: {summ['verdict']}" in text and "Q/(B h)" in text and "periodic reach 400 mm" in text
+    # the bed layer's vertical fluctuation, as the sweeps' metric computes it over the same window
+    diag = io.read_diagnostics(run)
+    cfg = CaseConfig.from_toml(run / "case.toml", resolved=True)
+    bed = metrics.bed_layer_vertical_fluctuation(metrics.RunContext(cfg, run, diag, rep["average_from_s"],
+                                                                    rep["average_to_s"]))
+    assert rep["bed_w_rms"] == pytest.approx(bed["bed_w_rms"], rel=1e-12) and 0 < rep["bed_w_rms"] < 0.05
+    assert rep["bed_w_rms_rel"] == pytest.approx(rep["bed_w_rms"] / 0.044, rel=1e-12)
+    row = next(line for line in text.splitlines() if line.startswith("| rms w of the fluid in the bed layer"))
+    assert ("no canopy-top eddies" if rep["bed_w_rms_rel"] <= 0.2 else "the canopy-top eddies grew") in row
     assert (run / "instruments_spectra.png").is_file()
 
 

@@ -137,6 +137,9 @@ def log_law_profile_rmse(ctx: RunContext) -> dict:
 
 
 BED_LAYER = 0.2     # the bed layer of bed_w_rms: 0 < y <= 0.2 h above the datum
+# above this bed_w_rms / u* the canopy-top eddies have grown (2D condition 8: 0.05 without them,
+# 0.4-0.7 with them; docs/ensembles.md)
+BED_EDDY_THRESHOLD = 0.2
 
 
 @metric("bed_w_rms", "bed_w_rms_rel")

@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from . import analysis, reference, uniform_flow
+from . import analysis, metrics, reference, uniform_flow
 from .. import cli
 from ..core import io
 from ..model.geometry import half_width
@@ -156,6 +156,11 @@ def analyse(run: str | Path, t_from: float | None = None, t_to: float | None = N
         out.update(u_bulk_particles=summ["bulk_u_sim"], u_star_total=summ["u_star_total"],
                    q_over_bh_measured=summ["q_over_bh_measured"],
                    **{k: summ[k] for k in ("steady", "steady_since_s", "trend_m_s2", "window_change", "verdict")})
+        try:   # whether the canopy-top eddies grew (from the snapshots; docs/ensembles.md)
+            bed = metrics.bed_layer_vertical_fluctuation(metrics.RunContext(cfg, run_dir, diag, t_from, t_end))
+            out.update(bed_w_rms=bed["bed_w_rms"], bed_w_rms_rel=bed["bed_w_rms_rel"])
+        except ValueError as exc:
+            out["bed_w_rms_note"] = str(exc)
     elif np.isfinite(out["u_bulk"]):   # a probe file alone: the same rule on the probe profile's trend
         change = out.get("u_drift", 0.0) * (t_end - t_from) / out["u_bulk"]
         steady = abs(change) < uniform_flow.STEADY_CHANGE
@@ -372,6 +377,14 @@ def markdown(out: dict, cfg: CaseConfig) -> str:
          f" (periodic reach {1000 * reach:g} mm" + (f", probe separations up to {mm(rmax)}" if np.isfinite(rmax) else "")
          + ")" + (flagged if l0_flag else "")),
     ]
+    if "bed_w_rms" in out:
+        eddies = out["bed_w_rms_rel"] > metrics.BED_EDDY_THRESHOLD
+        rows.append((f"rms w of the fluid in the bed layer (0-{metrics.BED_LAYER:g} h above the datum)",
+                     "not in the available source text",
+                     f"{out['bed_w_rms']:.3g} m/s = {out['bed_w_rms_rel']:.2g} u*" + (
+                         ("; the canopy-top eddies grew" if eddies else "; no canopy-top eddies") +
+                         " (2D condition 8: 0.44 u* with them, U -4.8 %; 0.05 u* without, U -1.5 %: "
+                         "docs/ensembles.md)" if cfg.dim == 2 else "")))
     comps = [c for c in ("u", "v", "w") if f"intensity_{c}_ratio" in out]
     if comps:
         band = f"{analysis.OUTER_BAND[0]:g}-{analysis.OUTER_BAND[1]:g} h"

@@ -26,6 +26,7 @@ import numpy as np
 import pandas as pd
 
 from .. import cli
+from ..instruments import metrics
 
 MEMBER_AXIS = "flow.realisation"
 NAN = float("nan")
@@ -35,9 +36,6 @@ COMPARED = (("bulk_u", "U [m/s]", "{:.4f}"), ("bulk_u_error", "U vs Table 3.1", 
             ("u_star", "u*_total [m/s]", "{:.4f}"), ("profile_rmse_rel", "profile RMSE / U", "{:.2%}"),
             ("profile_rmse_core_rel", "the same over 0.1-0.9 h", "{:.2%}"),
             ("bed_w_rms_rel", "rms w in the bed layer / u*", "{:.3f}"))
-# a member "has eddies in the bed layer" above this rms w / u* (2D condition 8: 0.05 without the
-# canopy-top eddies, 0.4-0.7 with them; docs/ensembles.md)
-EDDY_THRESHOLD = 0.2
 
 
 def _small(value: float, fmt: str) -> str:
@@ -46,7 +44,6 @@ def _small(value: float, fmt: str) -> str:
 
 
 def _summary_columns(frame: pd.DataFrame) -> list[str]:
-    from ..instruments import metrics
     return [c for c in metrics.metric_columns() + ["particle_steps_per_s", "wall_s"] if c in frame]
 
 
@@ -125,8 +122,9 @@ def comparison_table(points: dict[str, pd.DataFrame], factor: float = 2.0) -> st
     lines = ["| quantity | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels),
              "| members | " + " | ".join(str(len(points[lab])) for lab in labels) + " |"]
     if all("bed_w_rms_rel" in points[lab] for lab in labels):
-        lines.append(f"| members with rms w > {EDDY_THRESHOLD:g} u* in the bed layer | "
-                     + " | ".join(str(int((points[lab].bed_w_rms_rel > EDDY_THRESHOLD).sum())) for lab in labels) + " |")
+        eddies = [int((points[lab].bed_w_rms_rel > metrics.BED_EDDY_THRESHOLD).sum()) for lab in labels]
+        lines.append(f"| members with rms w > {metrics.BED_EDDY_THRESHOLD:g} u* in the bed layer | "
+                     + " | ".join(map(str, eddies)) + " |")
     first = points[labels[0]]
     for col, name, fmt in COMPARED:
         cells = []
