@@ -80,3 +80,34 @@ def test_the_subprocess_executor_needs_folders():
     job = studies.Job(label="x", config={})
     with pytest.raises(ValueError, match="run folder"):
         studies.SubprocessExecutor().run([job], lambda row: None)
+
+
+def test_a_killed_job_goes_on_from_its_checkpoint_bitwise(tmp_path):
+    """A study job whose earlier attempt was killed (its periodic checkpoint there, no result) goes
+    on from that checkpoint, and ends bitwise where an uninterrupted run ends."""
+    import numpy as np
+
+    from sphysics_rough.core import io
+    from sphysics_rough.core.simulation import Simulation
+    from sphysics_rough.model.config import CaseConfig
+
+    whole = studies.run_job(_job(tmp_path / "whole"))
+    assert "resumed_from_s" not in whole
+    job = _job(tmp_path / "killed")
+    # the killed attempt: half of the run written into the job's folder, with its checkpoint
+    Simulation(CaseConfig.from_dict(job.config)).run(until=0.02, output_every=job.output_every,
+                                                      output_dir=job.run_dir, progress=False)
+    row = studies.run_job(job)
+    assert row["status"] == "ok" and row["resumed_from_s"] == pytest.approx(0.02, abs=2e-3)
+    assert row["steps"] == whole["steps"] and row["bulk_u"] == whole["bulk_u"]
+    runs = [tmp_path / "whole" / "a", tmp_path / "killed" / "a"]
+    assert list(io.list_snapshots(runs[1]).time) == list(io.list_snapshots(runs[0]).time)
+    last = [io.read_snapshot(io.list_snapshots(r).path.iloc[-1]) for r in runs]
+    for name in ("x", "z", "u", "w", "rho"):
+        assert np.array_equal(last[0][name].to_numpy(), last[1][name].to_numpy()), name
+    # a checkpoint of another configuration is not taken up: the job starts again
+    other = _job(tmp_path / "other")
+    Simulation(CaseConfig.from_dict({**job.config, "time": {**job.config["time"], "cfl": 0.15}})).run(
+        until=0.02, output_every=job.output_every, output_dir=other.run_dir, progress=False)
+    again = studies.run_job(other)
+    assert again["status"] == "ok" and "resumed_from_s" not in again and again["bulk_u"] == whole["bulk_u"]

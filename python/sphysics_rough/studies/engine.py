@@ -118,7 +118,7 @@ def run_job(job: Job | dict) -> dict:
     are computed from them; without one it advances in ``chunks`` steps (at most ``max_steps``
     steps) and the row carries the diagnostics table (``row["diagnostics"]``)."""
     from ..core._binding import set_num_threads
-    from ..core.simulation import Simulation
+    from ..core.simulation import Simulation, resume
 
     job = Job.from_dict(job) if isinstance(job, dict) else job
     if job.error:
@@ -130,7 +130,8 @@ def run_job(job: Job | dict) -> dict:
     row = empty_row(job)
     with _CORE_LOCK:
         run_dir = Path(job.run_dir) if job.run_dir is not None else None
-        if run_dir is not None:
+        ckpt = _resumable_checkpoint(run_dir, job) if run_dir is not None else None
+        if run_dir is not None and ckpt is None:
             for stale in ("snapshots", "diagnostics.h5", RESULT_FILE):   # a killed earlier attempt
                 p = run_dir / stale
                 if p.is_dir():
@@ -141,16 +142,25 @@ def run_job(job: Job | dict) -> dict:
         set_num_threads(int(job.threads))
         sim = None
         t0, cpu0 = time.perf_counter(), time.process_time()
+        step0 = 0
         try:
             cfg = CaseConfig.from_dict(job.config)
-            sim = Simulation(cfg)
             until = job.until if job.until is not None else cfg.time.end_time
-            if run_dir is not None:
+            if ckpt is not None:   # a killed earlier attempt of this job left a checkpoint: go on from it
+                sim, schedule = resume(run_dir, threads=int(job.threads), ckpt=ckpt)
+                step0 = sim.step
+                row["resumed_from_s"] = sim.time
+                output_every = job.output_every if job.output_every is not None else schedule.output_every
+                diag = sim.run(until=until, output_every=output_every, output_dir=run_dir, progress=False)
+            elif run_dir is not None:
+                sim = Simulation(cfg)
                 diag = sim.run(until=until, output_every=job.output_every, output_dir=run_dir, progress=False)
             else:
+                sim = Simulation(cfg)
                 diag = _advance_in_chunks(sim, until, job)
             wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
-            row.update(status="ok", wall_s=wall, cpu_s=cpu, particle_steps_per_s=sim.n_particles * sim.step / wall)
+            row.update(status="ok", wall_s=wall, cpu_s=cpu,   # (this attempt's steps over its time)
+                       particle_steps_per_s=sim.n_particles * (sim.step - step0) / wall)
             if run_dir is not None:
                 t_end = float(diag.time.iloc[-1])
                 ctx = metrics.RunContext(cfg, run_dir, diag, average_from=job.average_fraction * t_end)
@@ -168,6 +178,28 @@ def run_job(job: Job | dict) -> dict:
     if run_dir is not None:
         write_result(run_dir, row)
     return row
+
+
+def _what_runs(cfg: CaseConfig) -> dict:
+    """A configuration without its variant tables ([quick], [presets]: they are not what runs)."""
+    return {k: v for k, v in cfg.to_dict().items() if k not in ("quick", "presets")}
+
+
+def _resumable_checkpoint(run_dir: Path, job: Job) -> dict | None:
+    """The checkpoint that a killed earlier attempt of ``job`` left in its folder (periodic, every
+    time.checkpoint_every wall seconds), when it is of this very configuration and the job has no
+    result yet; else None (the job starts from the beginning)."""
+    from ..core import checkpoint
+
+    path = checkpoint.checkpoint_path(run_dir)
+    if not path.is_file() or (run_dir / RESULT_FILE).exists():
+        return None
+    try:
+        ckpt = checkpoint.read_checkpoint(path)
+        same = _what_runs(checkpoint.config_of(ckpt)) == _what_runs(CaseConfig.from_dict(job.config))
+    except (OSError, ValueError, KeyError):   # unreadable or of another case: start again
+        return None
+    return ckpt if same else None
 
 
 def _failure(exc: Exception) -> str:

@@ -11,7 +11,8 @@ Parameters are the dotted names of the case file (``bed.drag_cd``, ``physics.sps
 over cases (``--set case=condition2,condition8``). Each run is identified by a hash of its full
 resolved configuration and writes into ``OUT/runs/HASH/`` (case.toml, HDF5 snapshots and
 diagnostics, result.json). A re-run skips every run whose result.json is there: finished runs
-always, failed ones unless ``retry_failed``. A run that fails (SimulationError, a value out of
+always, failed ones unless ``retry_failed``; a run killed midway goes on from the checkpoint it
+left (every time.checkpoint_every wall seconds). A run that fails (SimulationError, a value out of
 range, a crashed worker) is a row with status "failed" and its error message; the others go on.
 
 Runs execute as Dask tasks: on a LocalCluster of worker *processes* (the Fortran core holds
