@@ -72,8 +72,10 @@ def _rule(meta) -> str:
     lo, hi = meta["lo"], meta["hi"]
     left = "(" if meta["lo_open"] else "["
     right = ")" if meta["hi_open"] else "]"
-    lo_s = "-inf" if lo is None else f"{lo:g}"
-    hi_s = "inf" if hi is None else f"{hi:g}"
+    def show(v):   # an integer bound as an integer (2147483647, not 2.14748e+09)
+        return str(v) if isinstance(v, int) and not isinstance(v, bool) else f"{v:g}"
+    lo_s = "-inf" if lo is None else show(lo)
+    hi_s = "inf" if hi is None else show(hi)
     if lo is None:
         left = "("
     if hi is None:
