@@ -6,7 +6,10 @@ Reads RUN/checkpoint.h5 (a run that has reached its developed flow), applies the
 to the case stored there (physics, time and bed parameters; the geometry must stay, so the
 particle set matches), restores the particle state and runs SECONDS of simulated time into OUT
 (a run folder like any other: snapshots, diagnostics, probes, checkpoint, --resume works).
-Compare the branches over the same window with tools/compare_runs.py. A branch without --set is
+Compare the branches over the same window with tools/compare_runs.py. `--set flow.realisation=K`
+(K >= 1) makes the branch member K of a round-off ensemble: the restored fluid velocities get member
+K's 1e-9 m/s perturbation (in particle-id order), so branches K = 1, 2, ... of one state are
+realisations of the same developed flow (docs/ensembles.md). A branch without --set is
 the control: it continues the run with a freshly built neighbour list and measures how much of a
 difference the branching itself makes. Spares the spin-up (tens of seconds of flow) when only the
 model of a developed flow changes, as in a sensitivity study.
@@ -17,9 +20,20 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 import sphysics_rough as sr
 from sphysics_rough import cli
 from sphysics_rough.core import checkpoint
+from sphysics_rough.model import geometry
+
+
+def perturb_member(arrays: dict, member: int) -> None:
+    """Adds ensemble member ``member``'s velocity perturbation to the fluid of checkpoint arrays
+    (core order; the noise is laid out in particle-id order, so it does not depend on the sort)."""
+    fluid = np.flatnonzero(arrays["kind"] == geometry.FLUID)
+    fluid = fluid[np.argsort(arrays["id"][fluid], kind="stable")]
+    arrays["vel"][:, fluid] += geometry.realisation_noise(member, len(fluid), arrays["vel"].shape[0]).T
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -42,6 +56,9 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    member = int(overrides.get("flow.realisation", 0))
+    if member > 0:
+        perturb_member(ckpt["arrays"], member)
     sim = sr.Simulation(cfg, threads=args.threads)
     sim.restore_core(ckpt["arrays"], ckpt["attrs"])   # (a fresh neighbour list; no outputs of RUN carried over)
     if sim.probes is not None and ckpt.get("probes") is not None:

@@ -225,16 +225,21 @@ GENERATORS = {"box_tank": box_tank, "dambreak": dambreak, "periodic_channel": pe
 REALISATION_AMPLITUDE = 1e-9
 
 
+def realisation_noise(realisation: int, count: int, dim: int) -> np.ndarray:
+    """The velocity perturbation [m/s] of ensemble member ``realisation`` >= 1 for ``count`` fluid
+    particles, shape (count, dim): uniform in [-1, 1) x REALISATION_AMPLITUDE from a generator
+    seeded with the member's number (the same member is the same run everywhere)."""
+    rng = np.random.Generator(np.random.PCG64(realisation))
+    return REALISATION_AMPLITUDE * (2.0 * rng.random((count, dim)) - 1.0)
+
+
 def perturb_realisation(ps: ParticleSet, realisation: int) -> ParticleSet:
-    """Member ``realisation`` of a round-off ensemble: every fluid velocity component plus a
-    uniform random value in [-1, 1) x REALISATION_AMPLITUDE, from a generator seeded with the
-    member's number (the same member is the same run everywhere). Member 0 is unchanged."""
+    """Member ``realisation`` of a round-off ensemble: every fluid velocity component plus
+    :func:`realisation_noise`, in the particles' order. Member 0 is unchanged."""
     if realisation == 0:
         return ps
     fluid = ps.kind == FLUID
-    rng = np.random.Generator(np.random.PCG64(realisation))
-    noise = 2.0 * rng.random((int(fluid.sum()), ps.vel.shape[1])) - 1.0
-    ps.vel[fluid] += REALISATION_AMPLITUDE * noise
+    ps.vel[fluid] += realisation_noise(realisation, int(fluid.sum()), ps.vel.shape[1])
     return ps
 
 
