@@ -79,6 +79,15 @@ def test_ensemble_table_and_resolved_differences_on_known_numbers():
     assert resolved
     delta, se, resolved = resolved_difference([0.40, 0.42, 0.44], [0.41, 0.44, 0.42])
     assert not resolved and abs(delta) < 2 * se
+    # Welch's t-test, not a fixed 2 se: two members a side with equal scatter need 4.3 se (nu = 2)
+    a, b = [0.0, 1.0], [2.5, 3.5]                      # delta 2.5, se sqrt(0.25 + 0.25) = 0.707: 3.5 se
+    delta, se, resolved = resolved_difference(a, b)
+    assert delta / se == pytest.approx(2.5 / math.sqrt(0.5)) and not resolved
+    assert resolved_difference(a, [3.1, 4.1])[2]        # 4.4 se
+    assert resolved_difference(a, b, confidence=0.8)[2]
+    assert resolved_difference([1.0, 1.0], [2.0, 2.0]) == (1.0, 0.0, True)   # no scatter: it stands
+    with pytest.raises(ValueError, match=r"confidence = 1.0 is out of range: must be in \(0, 1\)"):
+        resolved_difference(a, b, confidence=1.0)
     with pytest.raises(ValueError, match="needs >= 2 members on each side, got 1 and 2"):
         resolved_difference([0.4, math.nan], [0.4, 0.5])
 

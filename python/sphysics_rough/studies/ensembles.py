@@ -3,7 +3,8 @@ taken from one run carries a scatter that no single run shows. An ensemble runs 
 from initial states that differ by 1e-9 m/s (``flow.realisation`` 0 .. N-1, see
 :func:`sphysics_rough.model.geometry.perturb_realisation`) and reports each metric as the
 members' mean, standard deviation and standard error; two settings differ resolvably where
-their means differ by more than about two standard errors of the difference.
+their means differ by more than Welch's t-test allows at 95 % confidence (about 2.4 standard
+errors of the difference with eight and four members, 4.3 with two and two).
 
     python -m sphysics_rough sweep condition8 --members 4 --out runs/ens-default
     python -m sphysics_rough sweep condition8 --members 4 --fix bed.drag_cd=0.3 --out runs/ens-cd03
@@ -51,8 +52,7 @@ def ensemble_frame(frame: pd.DataFrame, param_names: list[str]) -> pd.DataFrame:
     """One row per point of the grid without its member axis (``flow.realisation``): ``members``
     (finished runs), ``failed``, and for every metric METRIC_mean, METRIC_sd (the members' sample
     standard deviation, NaN for one member) and METRIC_sem (sd / sqrt(members): the uncertainty of
-    the mean). Two points differ resolvably in a metric where their means differ by more than
-    about twice sqrt(sem_a^2 + sem_b^2) (:func:`resolved_difference`)."""
+    the mean). Whether two points differ resolvably in a metric: :func:`resolved_difference`."""
     others = [p for p in param_names if p != MEMBER_AXIS]
     columns = _summary_columns(frame)
     groups = frame.groupby(others, sort=False, dropna=False) if others else [((), frame)]
@@ -74,18 +74,28 @@ def ensemble_frame(frame: pd.DataFrame, param_names: list[str]) -> pd.DataFrame:
     return pd.DataFrame.from_records(records)
 
 
-def resolved_difference(a, b, *, factor: float = 2.0) -> tuple[float, float, bool]:
+def resolved_difference(a, b, *, confidence: float = 0.95) -> tuple[float, float, bool]:
     """Mean of ``b`` minus mean of ``a`` (each the values of one metric over an ensemble's
-    members), its standard error sqrt(sem_a^2 + sem_b^2), and whether it stands above ``factor``
-    standard errors (about 95 % for Gaussian scatter). Needs two or more members on each side."""
+    members), its standard error se = sqrt(sem_a^2 + sem_b^2), and whether it is resolved: Welch's
+    t-test, |delta| > t(confidence, nu) se with the Welch-Satterthwaite degrees of freedom nu. With
+    few members the threshold is wide (two members on each side: 4.3 se at 95 %; eight and four:
+    about 2.4 se), as the scatter itself is then poorly known. Needs two or more members a side."""
+    from scipy import stats
+
+    if not 0.0 < confidence < 1.0:
+        raise ValueError(f"confidence = {confidence!r} is out of range: must be in (0, 1)")
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     a, b = a[np.isfinite(a)], b[np.isfinite(b)]
     if len(a) < 2 or len(b) < 2:
         raise ValueError(f"an ensemble difference needs >= 2 members on each side, got {len(a)} and {len(b)}")
-    se = math.sqrt(a.var(ddof=1) / len(a) + b.var(ddof=1) / len(b))
+    va, vb = a.var(ddof=1) / len(a), b.var(ddof=1) / len(b)
+    se = math.sqrt(va + vb)
     delta = float(b.mean() - a.mean())
-    return delta, se, abs(delta) > factor * se
+    if se == 0.0:   # no scatter on either side: any difference stands
+        return delta, 0.0, delta != 0.0
+    nu = (va + vb) ** 2 / (va ** 2 / (len(a) - 1) + vb ** 2 / (len(b) - 1))
+    return delta, se, abs(delta) > float(stats.t.ppf(0.5 + 0.5 * confidence, nu)) * se
 
 
 # -- comparing the ensembles of sweep folders ----------------------------------------------------------
@@ -115,16 +125,16 @@ def load_points(sweep_dirs: list[Path], labels: list[str] | None = None, table: 
     return points
 
 
-def comparison_table(points: dict[str, pd.DataFrame], factor: float = 2.0) -> str:
+def comparison_table(points: dict[str, pd.DataFrame], confidence: float = 0.95) -> str:
     """Markdown: each point's members and metrics as mean +- sd, then each point's difference
-    from the first as delta +- its standard error, with the verdict."""
+    from the first as delta +- its standard error, with the verdict of :func:`resolved_difference`."""
     labels = list(points)
     lines = ["| quantity | " + " | ".join(labels) + " |", "|---|" + "---|" * len(labels),
              "| members | " + " | ".join(str(len(points[lab])) for lab in labels) + " |"]
     if all("bed_w_rms_rel" in points[lab] for lab in labels):
         eddies = [int((points[lab].bed_w_rms_rel > metrics.BED_EDDY_THRESHOLD).sum()) for lab in labels]
-        lines.append(f"| members with rms w > {metrics.BED_EDDY_THRESHOLD:g} u* in the bed layer | "
-                     + " | ".join(map(str, eddies)) + " |")
+        lines.append(f"| members with rms w > {metrics.BED_EDDY_THRESHOLD:g} u* in the bed layer "
+                     f"(2D: the canopy-top eddies) | " + " | ".join(map(str, eddies)) + " |")
     first = points[labels[0]]
     for col, name, fmt in COMPARED:
         cells = []
@@ -137,7 +147,7 @@ def comparison_table(points: dict[str, pd.DataFrame], factor: float = 2.0) -> st
         cells = ["(reference)"]
         for lab in labels[1:]:
             try:
-                delta, se, resolved = resolved_difference(first[col], points[lab][col], factor=factor)
+                delta, se, resolved = resolved_difference(first[col], points[lab][col], confidence=confidence)
                 cells.append(f"{_small(delta, fmt)} +- {_small(se, fmt)} "
                              f"({'resolved' if resolved else 'not resolved'})")
             except (ValueError, KeyError):
@@ -190,17 +200,19 @@ def main(argv: list[str] | None = None) -> int:
     cli.add_version(ap)
     ap.add_argument("sweeps", nargs="+", type=Path, help="sweep folders run with --members")
     ap.add_argument("--labels", nargs="+", default=None, help="one label per ensemble point")
-    ap.add_argument("--factor", type=float, default=2.0,
-                    help="a difference is resolved above this many standard errors (default 2)")
+    ap.add_argument("--confidence", type=float, default=0.95,
+                    help="confidence of Welch's t-test that calls a difference resolved (default 0.95)")
     ap.add_argument("--from", dest="t_from", type=float, default=None,
                     help="start of the figure's profile window [s] (default: half of each run)")
     ap.add_argument("--figure", type=Path, default=None, help="U(t) and the profiles (PATH.png, PATH.pdf)")
     args = ap.parse_args(argv)
-    if not (math.isfinite(args.factor) and args.factor > 0):
-        ap.error(f"--factor {args.factor} is out of range: must be a finite number > 0")
+    if not 0.0 < args.confidence < 1.0:
+        ap.error(f"--confidence {args.confidence} is out of range: must be in (0, 1)")
     try:
         points = load_points(args.sweeps, args.labels)
-        print(comparison_table(points, factor=args.factor))
+        print(comparison_table(points, confidence=args.confidence))
+        print(f"\n(resolved: Welch's t-test at {100 * args.confidence:g} % confidence; differences from the "
+              f"first column)")
         if args.figure:
             for p in figure(points, args.figure, args.t_from):
                 print(f"figure: {p}")
