@@ -100,12 +100,15 @@ def refresh_metrics(job: "Job", row: dict) -> dict:
     if row.get("status") != "ok" or job.run_dir is None:
         return row
     run_dir = Path(job.run_dir)
-    cfg = CaseConfig.from_dict(job.config)
-    diag = io.read_diagnostics(run_dir)
-    ctx = metrics.RunContext(cfg, run_dir, diag, average_from=job.average_fraction * float(diag.time.iloc[-1]))
-    row = {**row, **metrics.compute_metrics(ctx)}
+    row = {**row, **_job_metrics(job, CaseConfig.from_dict(job.config), run_dir, io.read_diagnostics(run_dir))}
     write_result(run_dir, row)
     return row
+
+
+def _job_metrics(job: "Job", cfg: CaseConfig, run_dir: Path, diag: pd.DataFrame) -> dict:
+    """The registry's metrics of a job's finished run, over the last (1 - average_fraction) of it."""
+    t_end = float(diag.time.iloc[-1])
+    return metrics.compute_metrics(metrics.RunContext(cfg, run_dir, diag, average_from=job.average_fraction * t_end))
 
 
 # -- one job ---------------------------------------------------------------------------------------
@@ -162,9 +165,7 @@ def run_job(job: Job | dict) -> dict:
             row.update(status="ok", wall_s=wall, cpu_s=cpu,   # (this attempt's steps over its time)
                        particle_steps_per_s=sim.n_particles * (sim.step - step0) / wall)
             if run_dir is not None:
-                t_end = float(diag.time.iloc[-1])
-                ctx = metrics.RunContext(cfg, run_dir, diag, average_from=job.average_fraction * t_end)
-                row.update(metrics.compute_metrics(ctx))
+                row.update(_job_metrics(job, cfg, run_dir, diag))
             else:
                 row["diagnostics"] = diag
         except Exception as exc:   # a blow-up or a bad input is a result; a bug must still leave a row

@@ -48,6 +48,16 @@ def _summary_columns(frame: pd.DataFrame) -> list[str]:
     return [c for c in metrics.metric_columns() + ["particle_steps_per_s", "wall_s"] if c in frame]
 
 
+def _points(frame: pd.DataFrame, names: list[str]):
+    """(values of ``names``, rows) for each combination of ``names`` in the frame, in its order
+    (one group of everything when ``names`` is empty)."""
+    if not names:
+        yield (), frame
+        return
+    for key, g in frame.groupby(names, sort=False, dropna=False):
+        yield (key if isinstance(key, tuple) else (key,)), g
+
+
 def ensemble_frame(frame: pd.DataFrame, param_names: list[str]) -> pd.DataFrame:
     """One row per point of the grid without its member axis (``flow.realisation``): ``members``
     (finished runs), ``failed``, and for every metric METRIC_mean, METRIC_sd (the members' sample
@@ -55,10 +65,8 @@ def ensemble_frame(frame: pd.DataFrame, param_names: list[str]) -> pd.DataFrame:
     the mean). Whether two points differ resolvably in a metric: :func:`resolved_difference`."""
     others = [p for p in param_names if p != MEMBER_AXIS]
     columns = _summary_columns(frame)
-    groups = frame.groupby(others, sort=False, dropna=False) if others else [((), frame)]
     records = []
-    for key, g in groups:
-        key = key if isinstance(key, tuple) else (key,)
+    for key, g in _points(frame, others):
         ok = g[g.status == "ok"]
         rec = dict(zip(others, key))
         rec["members"] = len(ok)
@@ -112,9 +120,7 @@ def load_points(sweep_dirs: list[Path], labels: list[str] | None = None, table: 
         if MEMBER_AXIS not in frame:
             raise ValueError(f"{folder}: the sweep has no {MEMBER_AXIS} axis (run it with --members N)")
         params = [c for c in frame.columns[:frame.columns.get_loc("case_name")] if c != MEMBER_AXIS]
-        groups = frame.groupby(params, sort=False) if params else [((), frame)]
-        for key, g in groups:
-            key = key if isinstance(key, tuple) else (key,)
+        for key, g in _points(frame, params):
             name = Path(folder).name + "".join(f", {p} = {v}" for p, v in zip(params, key))
             names.append(name)
             points[name] = g[g.status == "ok"].reset_index(drop=True)
