@@ -52,7 +52,7 @@ from sphysics_rough.model.roughness import datum_z, smooth_wall_drag_coefficient
 
 LENGTH, SPHERE_D, HALF_WIDTH_3D = 0.4, 0.025, 0.2295
 DX_3D = 0.01      # the 3d preset's spacing: its side walls' friction law is for the first row at DX_3D / 2
-CD_2D, CANOPY_2D, RESOLVED_TIME = 0.3, 1.0, 1.0   # the 2D calibration (conditions 2 and 8, ensembles)
+CD_2D, CANOPY_2D, RESOLVED_TIME = 0.4, 1.0, 1.0   # the 2D calibration (conditions 2 and 8, ensembles)
 WARM_3D = set()    # conditions whose 3d preset has a packaged warm start (warmstarts/)
 WAVE_X = [0.05 + d for d in (0.0, 0.010, 0.025, 0.045, 0.070, 0.100, 0.135, 0.175)]
 
