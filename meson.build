@@ -6,6 +6,14 @@ project('sphysics_rough', 'c', 'fortran',
 py = import('python').find_installation(pure: false)
 py_dep = py.dependency()
 omp_dep = dependency('openmp', language: 'fortran')
+# MPI for runs over several processes (sph_transport_mpi.f90); without it the one-process
+# transport (sph_transport_serial.f90) builds the same interface (docs/parallel.md)
+mpi_dep = dependency('mpi', language: 'fortran', required: get_option('mpi'))
+if mpi_dep.found()
+  transport_name = 'sph_transport_mpi.f90'
+else
+  transport_name = 'sph_transport_serial.f90'
+endif
 
 incdir_numpy = run_command(py, ['-c', 'import numpy; print(numpy.get_include())'], check: true).stdout().strip()
 incdir_f2py = run_command(py, ['-c', 'import numpy.f2py; print(numpy.f2py.get_include())'], check: true).stdout().strip()
@@ -14,8 +22,8 @@ fortranobject_c = incdir_f2py / 'fortranobject.c'
 
 # The core, in dependency order. Include files (*.inc) hold the specialised loop bodies.
 core_names = [
-  'sph_kinds.f90', 'sph_timers.f90', 'sph_particles.f90', 'sph_kernels.f90', 'sph_eos.f90',
-  'sph_neighbours.f90', 'sph_shifting.f90', 'sph_boundaries.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_mls_filter.f90',
+  'sph_kinds.f90', transport_name, 'sph_exact_sum.f90', 'sph_timers.f90', 'sph_particles.f90', 'sph_kernels.f90',
+  'sph_eos.f90', 'sph_neighbours.f90', 'sph_parallel.f90', 'sph_shifting.f90', 'sph_boundaries.f90', 'sph_forces.f90', 'sph_density_filter.f90', 'sph_mls_filter.f90',
   'sph_timestep.f90', 'sph_integrators.f90', 'sph_resolved_stress.f90', 'sph_turbulence.f90', 'sph_roughness.f90',
   'sph_density_relaxation.f90', 'sph_pressure_split.f90', 'sph_probes.f90',
   'sph_solver.f90', 'sph_api.f90',
@@ -57,7 +65,7 @@ if get_option('native')
   fortran_flags += ['-march=native', '-ffp-contract=off']
 endif
 core_lib = static_library('sphcore', core_src,
-  dependencies: [omp_dep],
+  dependencies: [omp_dep, mpi_dep],
   fortran_args: fortran_flags,
   override_options: ['fortran_std=f2008'],
   pic: true)
@@ -80,13 +88,13 @@ f90wrap_out = custom_target('f90wrap',
             '-m', '_fortran', '-k', files('fortran/kind_map'),
             '--f90-mod-name', 'sphysics_rough._core',
             '--auto-raise-error', 'ierr,errmsg',
-            '--skip-types', 'kernel_t', 'grid_t', 'eos_t', 'pair_params_t', 'roughness_t', 'probes_t',
+            '--skip-types', 'kernel_t', 'grid_t', 'eos_t', 'pair_params_t', 'roughness_t', 'probes_t', 'parallel_t',
             '--only', 'api_resize', 'api_setup', 'api_advance', 'api_diagnostics', 'api_kernel_eval',
             'api_set_num_threads', 'api_max_threads', 'api_set_drag_profile', 'api_evaluate_rates',
             'api_get_neighbour_reference', 'api_restore_neighbour_list', 'api_set_clock',
             'api_probes_setup', 'api_probes_pending', 'api_probes_take', 'api_probes_sample_now',
             'api_free_surface_divergence',
-            'api_probes_get_state', 'api_probes_set_state', 'api_phase_names',
+            'api_probes_get_state', 'api_probes_set_state', 'api_phase_names', 'api_parallel_start', 'api_parallel_info',
             '--', '@INPUT@'],
   install: true,
   install_dir: shim_install + [py.get_install_dir() / 'sphysics_rough'])
@@ -106,7 +114,7 @@ f2py_out = custom_target('f2py',
 py.extension_module('_core',
   [shims, f2py_out, fortranobject_c],
   link_whole: core_lib,
-  dependencies: [py_dep, np_dep, omp_dep],
+  dependencies: [py_dep, np_dep, omp_dep, mpi_dep],
   link_language: 'fortran',
   subdir: 'sphysics_rough',
   install: true)
@@ -183,8 +191,8 @@ install_subdir('warmstarts', install_dir: py.get_install_dir() / 'sphysics_rough
 # Pure-Fortran unit tests (built on demand by `meson test --suite fortran`; tests/test_fortran_units.py
 # runs them).
 test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
-  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
+  link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')
 test('fortran_core', executable('test_core', 'ftest/test_core.f90', 'ftest/unit_checks.f90',
-  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
+  link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')
 test('fortran_neighbours', executable('test_neighbours', 'ftest/test_neighbours.f90', 'ftest/unit_checks.f90',
-  link_with: core_lib, dependencies: [omp_dep], build_by_default: false), suite: 'fortran')
+  link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')

@@ -9,6 +9,9 @@ module sph_api
   use sph_neighbours, only: grid_restore_list, grid_update
   use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence
   use sph_timers, only: phase_names_csv
+  use sph_parallel, only: parallel_start, parallel_owned_count
+  use sph_transport, only: transport_max, transport_built_with_mpi
+  use sph_exact_sum, only: fixed_kind, to_fixed, from_fixed, exact_sum_reduce
   !$ use omp_lib, only: omp_set_num_threads, omp_get_max_threads
   implicit none
   private
@@ -20,6 +23,7 @@ module sph_api
   public :: api_probes_setup, api_probes_pending, api_probes_take, api_probes_sample_now
   public :: api_probes_get_state, api_probes_set_state
   public :: api_free_surface_divergence, api_phase_names
+  public :: api_parallel_start, api_parallel_info
 
   !> Number of entries written by api_diagnostics.
   integer, parameter, public :: n_diagnostics = 12
@@ -72,15 +76,54 @@ contains
     s%error_code = ierr
   end subroutine api_advance
 
+  !> Splits the run over the ranks of the MPI communicator with Fortran handle `comm` (mpi4py:
+  !> comm.py2f()), after api_setup, every rank holding the same particles (sph_parallel). The
+  !> particle arrays are re-allocated at every rebuild: views taken before a call are stale after it.
+  subroutine api_parallel_start(s, comm, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(in) :: comm
+    integer, intent(out) :: ierr
+    character(len=512), intent(out) :: errmsg
+    ierr = 0
+    errmsg = ''
+    if (s%ready /= 1) then
+      ierr = 1; errmsg = 'parallel start: call setup first'; return
+    end if
+    if (s%probes%active == 1) then
+      ierr = 1; errmsg = 'probes are not yet supported on several ranks: run without probes or on one rank'; return
+    end if
+    call parallel_start(s%par, comm, s%grid, s%particles, ierr, errmsg)
+  end subroutine api_parallel_start
+
+  !> info = [built with MPI (0/1), decomposed (0/1), rank, ranks, particles advanced here,
+  !> halo copies here, rebuilds so far].
+  subroutine api_parallel_info(s, info)
+    type(solver_t), intent(in) :: s
+    integer, intent(inout) :: info(7)
+    info(1) = merge(1, 0, transport_built_with_mpi)
+    info(2) = merge(1, 0, s%par%active)
+    info(3) = s%par%t%rank
+    info(4) = s%par%t%nranks
+    info(5) = s%particles%n
+    info(6) = 0
+    if (s%par%active) then
+      info(5) = parallel_owned_count(s%particles)
+      info(6) = s%particles%n - info(5)
+    end if
+    info(7) = s%par%rebuilds
+  end subroutine api_parallel_info
+
   !> Fluid diagnostics: mass, kinetic energy, potential energy (-m g.r), momentum(3),
-  !> max speed, min and max density, particle count, boundary mass, max |acc|.
+  !> max speed, min and max density, particle count, boundary mass, max |acc|. The sums are
+  !> exact fixed-point sums (sph_exact_sum), the same on any number of ranks and threads.
   subroutine api_diagnostics(s, out, ierr, errmsg)
     type(solver_t), intent(in) :: s
     real(wp), intent(inout) :: out(:)
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
     integer :: i, d
-    real(wp) :: v2
+    real(wp) :: v2, extremes(4)
+    integer(fixed_kind) :: sums(8)
 
     ierr = 0
     errmsg = ''
@@ -91,18 +134,20 @@ contains
     out(1:n_diagnostics) = 0.0_wp
     out(8) = huge(1.0_wp)
     out(9) = -huge(1.0_wp)
+    sums = 0
     associate (p => s%particles)
       do i = 1, p%n
+        if (p%ghost(i) /= 0) cycle
         if (p%kind(i) /= kind_fluid) then
-          out(11) = out(11) + p%mass(i)
+          sums(8) = sums(8) + to_fixed(p%mass(i))
           cycle
         end if
         v2 = sum(p%vel(:, i)**2)
-        out(1) = out(1) + p%mass(i)
-        out(2) = out(2) + 0.5_wp * p%mass(i) * v2
-        out(3) = out(3) - p%mass(i) * sum(s%opt%gravity(1:p%dim) * p%pos(:, i))
+        sums(1) = sums(1) + to_fixed(p%mass(i))
+        sums(2) = sums(2) + to_fixed(0.5_wp * p%mass(i) * v2)
+        sums(3) = sums(3) + to_fixed(-p%mass(i) * sum(s%opt%gravity(1:p%dim) * p%pos(:, i)))
         do d = 1, p%dim
-          out(3 + d) = out(3 + d) + p%mass(i) * p%vel(d, i)
+          sums(3 + d) = sums(3 + d) + to_fixed(p%mass(i) * p%vel(d, i))
         end do
         out(7) = max(out(7), sqrt(v2))
         out(8) = min(out(8), p%rho(i))
@@ -111,6 +156,19 @@ contains
         out(12) = max(out(12), sqrt(sum(p%acc(:, i)**2)))
       end do
     end associate
+    call exact_sum_reduce(s%par%t, size(sums), sums)
+    out(1:6) = from_fixed(sums(1:6))
+    out(11) = from_fixed(sums(8))
+    extremes = [out(7), -out(8), out(9), out(12)]
+    call transport_max(s%par%t, extremes)
+    out(7) = extremes(1); out(8) = -extremes(2); out(9) = extremes(3); out(12) = extremes(4)
+    v2 = out(10)
+    if (s%par%active) then
+      ! the fluid count, exact as an integer sum
+      sums(1) = int(v2, fixed_kind)
+      call exact_sum_reduce(s%par%t, 1, sums(1:1))
+      out(10) = real(sums(1), wp)
+    end if
   end subroutine api_diagnostics
 
   !> Kernel W and F = (1/r) dW/dr at distances r (for tests and plots).

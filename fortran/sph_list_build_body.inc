@@ -8,6 +8,8 @@
 integer, intent(in) :: n
 real(wp), intent(in) :: pos(ndim, n)
 integer, intent(in) :: kind(n)
+! halo copies (sph_parallel) get no list: their owner evaluates their pairs
+integer, intent(in) :: ghost(n)
 type(grid_t), intent(inout) :: g
 integer, intent(out) :: most
 
@@ -24,7 +26,7 @@ most = 0
 sa = g%sym_axis
 sc = g%sym_coord
 reach = sqrt(cut2)
-!$omp parallel do default(none) schedule(static, 32) shared(n, pos, kind, g, nb, cut2, slots, sa, sc, reach) &
+!$omp parallel do default(none) schedule(static, 32) shared(n, pos, kind, ghost, g, nb, cut2, slots, sa, sc, reach) &
 !$omp   private(i, j, cell, o2, o3, seg, nseg, seg_lo, seg_hi, seg_shift, ic, jc, xi, dr, shift, r2, cnt, fluid_i) &
 !$omp   private(cnt_normal, mirror, take) &
 !$omp   reduction(max: most)
@@ -34,6 +36,10 @@ do i = 1, n
   cnt = 0
   mirror = .false.
   g%nnb_m(i) = 0
+  if (ghost(i) /= 0) then
+    g%nnb(i) = 0
+    cycle
+  end if
   if (.not. fluid_i) then
     ! a wall particle with no fluid in its neighbour cells has no pair to evaluate
     call grid_cell_coords(g, xi, ic)

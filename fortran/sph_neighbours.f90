@@ -29,7 +29,7 @@ module sph_neighbours
   implicit none
   private
   public :: grid_t, grid_init, grid_update, grid_cell_coords, grid_near_seam, grid_image, grid_seam_pair_kept, list_fluid_first
-  public :: grid_restore_list
+  public :: grid_restore_list, grid_resize, grid_max_displacement2
   public :: grid_point_images, grid_point_image, grid_point_cells, grid_point_r2
 
   !> Skin of the Verlet list as a fraction of the support 2h: 10 % gives ~21 % (2D) extra
@@ -237,6 +237,41 @@ contains
     end do
     list(nf + 1:nf + nw) = walls(1:nw)
   end subroutine list_fluid_first
+
+  !> Re-sizes the per-particle arrays for n particles (a process's share changed, sph_parallel);
+  !> the list must be rebuilt after.
+  subroutine grid_resize(g, n)
+    type(grid_t), intent(inout) :: g
+    integer, intent(in) :: n
+    if (size(g%cell_of) == n) return
+    deallocate(g%cell_of, g%order, g%nnb, g%nnb_m, g%nbr, g%pos_build)
+    allocate(g%cell_of(n), g%order(n), g%nnb(n), g%nnb_m(n), g%nbr(g%max_nb + 1, n), g%pos_build(g%dim, n))
+    g%nnb = 0
+    g%nnb_m = 0
+    g%list_valid = .false.
+  end subroutine grid_resize
+
+  !> The largest squared displacement since the last build of the particles this process
+  !> advances (ghost(i) = 0), for the rebuild decision that all ranks share (sph_parallel).
+  real(wp) function grid_max_displacement2(g, p) result(dmax2)
+    type(grid_t), intent(in) :: g
+    type(particles_t), intent(in) :: p
+    integer :: i, d
+    real(wp) :: dx, d2
+    dmax2 = 0.0_wp
+    !$omp parallel do default(none) shared(g, p) private(i, d, dx, d2) reduction(max: dmax2)
+    do i = 1, p%n
+      if (p%ghost(i) /= 0) cycle
+      d2 = 0.0_wp
+      do d = 1, p%dim
+        dx = p%pos(d, i) - g%pos_build(d, i)
+        if (g%periodic(d) == 1) dx = dx - g%period(d) * anint(dx * g%inv_period(d))
+        d2 = d2 + dx * dx
+      end do
+      dmax2 = max(dmax2, d2)
+    end do
+    !$omp end parallel do
+  end function grid_max_displacement2
 
   !> Largest squared displacement (minimum image on periodic axes) since the last build.
   real(wp) function max_displacement2(g, p) result(dmax2)

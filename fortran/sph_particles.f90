@@ -8,6 +8,7 @@ module sph_particles
   implicit none
   private
   public :: particles_t, particles_alloc, particles_permute
+  public :: particles_record_size, particles_pack, particles_unpack
   public :: kind_fluid, kind_boundary
   public :: pair_fields_of, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau, pf_strain
 
@@ -58,6 +59,9 @@ module sph_particles
     !> per field; never permuted or saved
     real(wp), allocatable :: pair_fields(:,:)
     integer, allocatable :: iwork(:)         !< scratch for permutations, n
+    !> 1 for a halo copy of a particle that another rank owns (sph_parallel), 0 for the particles
+    !> this process advances; all 0 in a one-process run
+    integer, allocatable :: ghost(:)
   end type particles_t
 
 contains
@@ -81,14 +85,14 @@ contains
         p%kind, p%id, p%acc, p%drho, p%xsph, p%vel_visc, p%vel_grad, p%sps_tau, p%sps_nl, p%sps_resolved, &
         p%nu_t, p%drag_acc, p%visc_rate, &
         p%pos_start, p%vel_start, p%rho_start, &
-        p%rwork, p%iwork, p%shift, p%pair_fields)
+        p%rwork, p%iwork, p%shift, p%pair_fields, p%ghost)
     ! stat=: running out of memory is an error the caller reports, not an abort of the process
     allocate(p%pos(dim, n), p%vel(dim, n), p%acc(dim, n), p%xsph(dim, n), p%vel_visc(dim, n), p%pos_start(dim, n), &
              p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%sps_nl(dim * dim, n), p%nu_t(n), &
              p%drag_acc(n), p%sps_resolved(3, n), stat=st(1))
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
              p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n), stat=st(2))
-    allocate(p%kind(n), p%id(n), p%iwork(n), p%shift(2 * dim + 1, n), p%pair_fields(pair_fields_of(dim), n), &
+    allocate(p%kind(n), p%id(n), p%iwork(n), p%ghost(n), p%shift(2 * dim + 1, n), p%pair_fields(pair_fields_of(dim), n), &
              stat=st(3))
     stat = maxval(abs(st))
     if (stat /= 0) then
@@ -103,6 +107,7 @@ contains
       if (allocated(p%kind)) deallocate(p%kind)
       if (allocated(p%id)) deallocate(p%id)
       if (allocated(p%iwork)) deallocate(p%iwork)
+      if (allocated(p%ghost)) deallocate(p%ghost)
       p%n = 0
       return
     end if
@@ -113,6 +118,7 @@ contains
     p%kind = kind_fluid
     p%id = [(i - 1, i = 1, n)]
     p%iwork = 0
+    p%ghost = 0
     p%shift = 0
     p%pair_fields = 0
   contains
@@ -156,6 +162,7 @@ contains
     call permute_scalar(p%rho_start)
     call permute_int(p%kind)
     call permute_int(p%id)
+    call permute_int(p%ghost)
 
   contains
 
@@ -211,5 +218,65 @@ contains
       !$omp end parallel do
     end subroutine permute_int
   end subroutine particles_permute
+
+  !> Length of one particle's record (particles_pack): every per-particle array that
+  !> particles_permute moves (the state, its rates and the start-of-step copy; not the scratch).
+  pure integer function particles_record_size(dim) result(m)
+    integer, intent(in) :: dim
+    m = 7 * dim + 3 * dim * dim + 3 + 10 + 2
+  end function particles_record_size
+
+  !> Particle i's record into rec (integers stored exactly as reals), for the messages between
+  !> ranks (sph_parallel). The field list is particles_permute's; a test pins the two together.
+  pure subroutine particles_pack(p, i, rec)
+    type(particles_t), intent(in) :: p
+    integer, intent(in) :: i
+    real(wp), intent(out) :: rec(:)
+    integer :: d, dd, k
+    d = p%dim
+    dd = d * d
+    k = 0
+    rec(k + 1:k + d) = p%pos(:, i); k = k + d
+    rec(k + 1:k + d) = p%vel(:, i); k = k + d
+    rec(k + 1:k + d) = p%acc(:, i); k = k + d
+    rec(k + 1:k + d) = p%xsph(:, i); k = k + d
+    rec(k + 1:k + d) = p%vel_visc(:, i); k = k + d
+    rec(k + 1:k + d) = p%pos_start(:, i); k = k + d
+    rec(k + 1:k + d) = p%vel_start(:, i); k = k + d
+    rec(k + 1:k + dd) = p%vel_grad(:, i); k = k + dd
+    rec(k + 1:k + dd) = p%sps_tau(:, i); k = k + dd
+    rec(k + 1:k + dd) = p%sps_nl(:, i); k = k + dd
+    rec(k + 1:k + 3) = p%sps_resolved(:, i); k = k + 3
+    rec(k + 1) = p%nu_t(i); rec(k + 2) = p%drag_acc(i); rec(k + 3) = p%rho(i); rec(k + 4) = p%mass(i)
+    rec(k + 5) = p%press(i); rec(k + 6) = p%sound(i); rec(k + 7) = p%p_over_rho2(i); rec(k + 8) = p%drho(i)
+    rec(k + 9) = p%visc_rate(i); rec(k + 10) = p%rho_start(i); k = k + 10
+    rec(k + 1) = real(p%kind(i), wp); rec(k + 2) = real(p%id(i), wp)
+  end subroutine particles_pack
+
+  !> The inverse of particles_pack: rec into particle i.
+  pure subroutine particles_unpack(p, i, rec)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: i
+    real(wp), intent(in) :: rec(:)
+    integer :: d, dd, k
+    d = p%dim
+    dd = d * d
+    k = 0
+    p%pos(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel(:, i) = rec(k + 1:k + d); k = k + d
+    p%acc(:, i) = rec(k + 1:k + d); k = k + d
+    p%xsph(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel_visc(:, i) = rec(k + 1:k + d); k = k + d
+    p%pos_start(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel_start(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel_grad(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%sps_tau(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%sps_nl(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%sps_resolved(:, i) = rec(k + 1:k + 3); k = k + 3
+    p%nu_t(i) = rec(k + 1); p%drag_acc(i) = rec(k + 2); p%rho(i) = rec(k + 3); p%mass(i) = rec(k + 4)
+    p%press(i) = rec(k + 5); p%sound(i) = rec(k + 6); p%p_over_rho2(i) = rec(k + 7); p%drho(i) = rec(k + 8)
+    p%visc_rate(i) = rec(k + 9); p%rho_start(i) = rec(k + 10); k = k + 10
+    p%kind(i) = nint(rec(k + 1)); p%id(i) = nint(rec(k + 2))
+  end subroutine particles_unpack
 
 end module sph_particles

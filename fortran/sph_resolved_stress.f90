@@ -18,10 +18,13 @@
 !>   sps_resolved(1:3, :) so that they travel with the particle order and the checkpoint;
 !>   phi of an evaluation comes from the averages of the one before (the SPS stress's one-stage lag).
 !> Where nothing is resolved and the strain is the mean shear, phi = 1: the closure as before.
-!> The bins are summed serially in the particle order: the same sums on any thread count.
+!> The bins' sums are exact fixed-point sums (sph_exact_sum): the same on any thread count and,
+!> summed over the ranks of a decomposed run, on any number of ranks.
 module sph_resolved_stress
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
+  use sph_transport, only: transport_t
+  use sph_exact_sum, only: fixed_kind, to_fixed, from_fixed, exact_sum_reduce
   implicit none
   private
   public :: resolved_t, resolved_setup, resolved_stress_update, unresolved_fraction
@@ -40,6 +43,7 @@ module sph_resolved_stress
     integer :: ny = 1, nz = 1
     real(wp) :: y0 = 0.0_wp, z0 = 0.0_wp, inv_dy = 0.0_wp, inv_dz = 0.0_wp
     real(wp), allocatable :: sums(:, :)  !< (n_sums, ny * nz) scratch of one evaluation
+    integer(fixed_kind), allocatable :: fixed(:, :)  !< the same sums while they are taken
     real(wp), allocatable :: tau(:, :)   !< (3, ny * nz) the bins' tau_r, tau_m and dU/dz of one evaluation
   end type resolved_t
 
@@ -63,7 +67,7 @@ contains
     real(wp), intent(in) :: dx, domain_min(:), domain_max(:)
     logical, intent(in) :: active
     r%active = active
-    if (allocated(r%sums)) deallocate(r%sums, r%tau)
+    if (allocated(r%sums)) deallocate(r%sums, r%tau, r%fixed)
     r%ny = 1
     r%nz = 1
     if (active) then
@@ -76,7 +80,7 @@ contains
         r%ny = max(1, ceiling((domain_max(2) - r%y0) * r%inv_dy))
       end if
     end if
-    allocate(r%sums(n_sums, r%ny * r%nz), r%tau(3, r%ny * r%nz))
+    allocate(r%sums(n_sums, r%ny * r%nz), r%tau(3, r%ny * r%nz), r%fixed(n_sums, r%ny * r%nz))
   end subroutine resolved_setup
 
   !> The bin of a position (clamped to the grid: a splash above the top row joins the top row).
@@ -94,27 +98,30 @@ contains
   !> After the closure's update (sps_update left the unscaled mixing-length stress tau_m of each
   !> fluid particle in rwork(2n+1:3n)): the bins' tau_r, tau_m and dU/dz of this evaluation, and
   !> each fluid particle's running averages of its bin's values, with weight in (0, 1].
-  subroutine resolved_stress_update(r, p, weight)
+  !> t: the ranks of a decomposed run (the bins' sums are taken over all of them).
+  subroutine resolved_stress_update(r, p, weight, t)
     type(resolved_t), intent(inout) :: r
     type(particles_t), intent(inout) :: p
     real(wp), intent(in) :: weight
+    type(transport_t), intent(in), optional :: t
     integer :: i, k, d, iy, iz, lo, hi
     real(wp) :: u, w, cnt
 
     d = p%dim
-    r%sums = 0.0_wp
-    ! serial, in the particle order: the sums do not depend on the thread count
+    r%fixed = 0
     do i = 1, p%n
-      if (p%kind(i) /= kind_fluid) cycle
+      if (p%kind(i) /= kind_fluid .or. p%ghost(i) /= 0) cycle
       k = bin_of(r, d, p%pos(:, i))
       u = p%vel(1, i)
       w = p%vel(d, i)
-      r%sums(1, k) = r%sums(1, k) + 1.0_wp
-      r%sums(2, k) = r%sums(2, k) + u
-      r%sums(3, k) = r%sums(3, k) + w
-      r%sums(4, k) = r%sums(4, k) + u * w
-      r%sums(5, k) = r%sums(5, k) + p%rwork(2 * p%n + i)
+      r%fixed(1, k) = r%fixed(1, k) + to_fixed(1.0_wp)
+      r%fixed(2, k) = r%fixed(2, k) + to_fixed(u)
+      r%fixed(3, k) = r%fixed(3, k) + to_fixed(w)
+      r%fixed(4, k) = r%fixed(4, k) + to_fixed(u * w)
+      r%fixed(5, k) = r%fixed(5, k) + to_fixed(p%rwork(2 * p%n + i))
     end do
+    if (present(t)) call exact_sum_reduce(t, size(r%fixed), r%fixed)
+    r%sums = from_fixed(r%fixed)
     do k = 1, r%ny * r%nz
       cnt = r%sums(1, k)
       r%tau(:, k) = 0.0_wp

@@ -15,6 +15,7 @@
 module sph_shifting
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
+  use sph_transport, only: transport_t, transport_max
   use sph_kernels, only: kernel_t, kernel_eval
   implicit none
   private
@@ -32,20 +33,27 @@ module sph_shifting
 contains
 
   !> The shift's scalars for coefficient A (> 0) after a step of length dt.
-  subroutine shifting_setup(sp, p, ker, coefficient, dt, dx)
+  !> t: the ranks of a decomposed run (the largest speed is taken over all of them).
+  subroutine shifting_setup(sp, p, ker, coefficient, dt, dx, t)
     type(shift_params_t), intent(out) :: sp
     type(particles_t), intent(in) :: p
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: coefficient, dt, dx
+    type(transport_t), intent(in), optional :: t
     integer :: i
-    real(wp) :: speed, f, w_dx
+    real(wp) :: speed, f, w_dx, speed_all(1)
     ! largest fluid speed (a max reduction is exact, so thread-independent)
     speed = 0.0_wp
     !$omp parallel do default(none) shared(p) private(i) reduction(max: speed)
     do i = 1, p%n
-      if (p%kind(i) == kind_fluid) speed = max(speed, sqrt(sum(p%vel(:, i)**2)))
+      if (p%kind(i) == kind_fluid .and. p%ghost(i) == 0) speed = max(speed, sqrt(sum(p%vel(:, i)**2)))
     end do
     !$omp end parallel do
+    if (present(t)) then
+      speed_all(1) = speed
+      call transport_max(t, speed_all)
+      speed = speed_all(1)
+    end if
     sp%active = .true.
     ! D = A h U dt (Skillen et al. 2013), U the largest fluid speed (Xu et al. 2009) rather than
     ! the particle's own: the slow fluid in a drag layer is sheared and disordered by the fast

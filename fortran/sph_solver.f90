@@ -21,6 +21,8 @@ module sph_solver
   use sph_mls_filter, only: mls_filter
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
+  use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc
+  use sph_transport, only: transport_max, transport_any
   use sph_timers, only: n_phases, wall_seconds, phase_neighbours, phase_wall_velocity, phase_pair_forces, &
                         phase_sps, phase_body_forces, phase_integrate, phase_shifting, phase_density_relax, &
                         phase_density_filter, phase_checks, phase_probes
@@ -52,6 +54,7 @@ module sph_solver
     integer :: ready = 0           !< 1 after a successful solver_setup
     integer :: error_code = 0      !< ierr of the last advance (sph_kinds err_*; 0: it succeeded)
     type(probes_t) :: probes       !< virtual instruments (inactive unless a case defines them)
+    type(parallel_t) :: par        !< the decomposition over MPI ranks (inactive in a one-process run)
     real(wp) :: phase_seconds(n_phases) = 0.0_wp  !< wall time per phase (sph_timers), summed over the run
   end type solver_t
 
@@ -204,7 +207,7 @@ contains
     t = wall_seconds()
     call wrap_domain(s)
     call lap(s, phase_checks, t)
-    call grid_update(s%grid, s%particles)
+    call update_grid(s)
     call lap(s, phase_neighbours, t)
     call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1, ierr)
     if (ierr /= 0) then
@@ -212,6 +215,8 @@ contains
     end if
     if (s%opt%side_wall_slip == 1 .and. s%opt%wall_no_slip == 1) &
       call boundary_side_wall_slip(s%particles, s%opt%side_wall_y)
+    ! the halo walls' velocities from their owners (a halo copy has no list of its own)
+    if (s%par%active) call parallel_refresh(s%par, s%particles, refresh_vel_visc)
     call lap(s, phase_wall_velocity, t)
     visc = s%opt%viscosity
     ! the modified SPS averages the strain rate of the previous evaluation in the pair loop
@@ -220,7 +225,7 @@ contains
     ! the shift of the step just taken (none before the first step: dt_last = 0)
     s%pair%shift%active = .false.
     if (first .and. s%opt%shifting > 0.0_wp .and. s%dt_last > 0.0_wp) &
-      call shifting_setup(s%pair%shift, s%particles, s%kernel, s%opt%shifting, s%dt_last, s%opt%dx)
+      call shifting_setup(s%pair%shift, s%particles, s%kernel, s%opt%shifting, s%dt_last, s%opt%dx, s%par%t)
     if (s%opt%pressure_split == 1) call pressure_split_pair_pressure(s%particles, s%opt%rho0, &
       s%opt%gravity(s%opt%dim), s%opt%pressure_split_level)
     call lap(s, phase_sps, t)
@@ -238,9 +243,30 @@ contains
     if (visc >= visc_sps) call sps_update(s%particles, s%opt)
     ! the running averages of the resolved and modelled stress (one or two evaluations a step)
     if (s%resolved%active) call resolved_stress_update(s%resolved, s%particles, &
-      min(1.0_wp, s%dt / (merge(1.0_wp, 2.0_wp, s%opt%integrator == integrator_verlet) * s%opt%sps_resolved_time)))
+      min(1.0_wp, s%dt / (merge(1.0_wp, 2.0_wp, s%opt%integrator == integrator_verlet) * s%opt%sps_resolved_time)), &
+      s%par%t)
     call lap(s, phase_sps, t)
   end subroutine solver_stage
+
+  !> The neighbour list valid for the current positions: grid_update, or across the ranks of a
+  !> decomposed run (sph_parallel: the shared rebuild decision, migration, the halo).
+  subroutine update_grid(s)
+    type(solver_t), intent(inout) :: s
+    if (s%par%active) then
+      call parallel_grid_update(s%par, s%grid, s%particles)
+    else
+      call grid_update(s%grid, s%particles)
+    end if
+  end subroutine update_grid
+
+  !> The largest eddy viscosity of the particles this process advances, over all ranks.
+  real(wp) function largest_eddy_viscosity(s) result(nu_max)
+    type(solver_t), intent(in) :: s
+    real(wp) :: m(1)
+    m(1) = maxval(s%particles%nu_t(1:s%particles%n), mask=s%particles%ghost(1:s%particles%n) == 0)
+    call transport_max(s%par%t, m)
+    nu_max = m(1)
+  end function largest_eddy_viscosity
 
   !> The message of a dispatcher that found no specialised routine (fortran/specialisations.toml).
   subroutine no_specialisation(what, errmsg)
@@ -344,7 +370,7 @@ contains
     rho_floor = -huge(1.0_wp)
     if (s%opt%boundary_density_clip == 1) rho_floor = s%opt%rho0
     nu_dt = 0.0_wp
-    if (s%opt%viscosity >= visc_laminar) nu_dt = s%opt%nu0 + maxval(s%particles%nu_t)
+    if (s%opt%viscosity >= visc_laminar) nu_dt = s%opt%nu0 + largest_eddy_viscosity(s)
 
     if (s%opt%integrator == integrator_verlet) then
       call verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next, ierr, errmsg)
@@ -355,7 +381,7 @@ contains
       call apply_shift(s)
       t = wall_seconds()
       dt_next = huge(1.0_wp)
-      if (s%opt%variable_dt == 1) dt_next = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt)
+      if (s%opt%variable_dt == 1) dt_next = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, t=s%par%t)
       call integrator_save_start(s%particles)
       call integrator_linear_update(s%particles, 0.5_wp * dt, s%opt%xsph_eps, bnd, rho_floor)
       call eos_update(s%eos, s%particles)
@@ -370,7 +396,7 @@ contains
         call integrator_linear_update(s%particles, dt, s%opt%xsph_eps, bnd, rho_floor)
       end if
       call eos_update(s%eos, s%particles)
-      if (s%opt%variable_dt == 1) dt_next = min(dt_next, timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt))
+      if (s%opt%variable_dt == 1) dt_next = min(dt_next, timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, t=s%par%t))
       call lap(s, phase_integrate, t)
     end if
     t = wall_seconds()
@@ -386,7 +412,7 @@ contains
     ! the relaxation is slow (tau of 0.1-1 s against steps of 1e-4 s): every relax_interval steps
     ! with the rate of that many steps costs a tenth and acts the same
     if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
-      call grid_update(s%grid, s%particles)
+      call update_grid(s)
       call lap(s, phase_neighbours, t)
       if (verlet_synced(s)) call save_density(s%particles)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
@@ -400,7 +426,7 @@ contains
     end if
     ! density filters (the case allows one of them)
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then
-      call grid_update(s%grid, s%particles)
+      call update_grid(s)
       call lap(s, phase_neighbours, t)
       if (verlet_synced(s)) call save_density(s%particles)
       if (every_nth(s%step, s%opt%shepard_interval)) then
@@ -455,7 +481,7 @@ contains
       ! a leap-frog step amplifies diffusion (measured: blow-up at nu dt / h^2 = 0.125); the
       ! synchronised Verlet keeps nu dt / h^2 below verlet_viscous_number (upstream's keeps 0.125)
       dt = timestep_limit(s%particles, s%opt%h, s%opt%cfl, nu_dt, &
-                          merge(verlet_viscous_number, explicit_viscous_number, verlet_synced(s)))
+                          merge(verlet_viscous_number, explicit_viscous_number, verlet_synced(s)), s%par%t)
       dt_next = dt
     end if
     euler = mod(s%step + 1, s%opt%verlet_euler_every) == 0 .or. (s%step == 0 .and. s%opt%verlet_first_euler == 1)
@@ -513,6 +539,7 @@ contains
       !$omp parallel do default(none) shared(s, lo, hi) private(i, d, v2) &
       !$omp   reduction(.or.: bad_value) reduction(max: worst_rho, worst_pos)
       do i = 1, s%particles%n
+        if (s%particles%ghost(i) /= 0) cycle
         v2 = sum(s%particles%pos(:, i)**2) + sum(s%particles%vel(:, i)**2) + s%particles%rho(i)
         bad_value = bad_value .or. .not. (abs(v2) <= huge(1.0_wp))
         worst_rho = max(worst_rho, lo - s%particles%rho(i), s%particles%rho(i) - hi)
@@ -527,6 +554,18 @@ contains
         ierr = 1
         call no_specialisation('neighbour-list build', errmsg)
         return
+      end if
+      if (s%par%active) then
+        ! a failure on any rank stops every rank: the rank that holds the particle names it
+        if (transport_any(s%par%t, bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp)) then
+          if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) then
+            call name_the_failure()
+          else
+            ierr = err_nonfinite
+            errmsg = 'the run failed on another rank (its message names the particle)'
+          end if
+          return
+        end if
       end if
       if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) call name_the_failure()
       if (ierr /= 0) return
@@ -545,6 +584,7 @@ contains
       ! non-finite state (the smallest id, for a reproducible message)
       worst = 0
       do i = 1, p%n
+        if (p%ghost(i) /= 0) cycle
         v2 = sum(p%pos(:, i)**2) + sum(p%vel(:, i)**2) + p%rho(i)
         if (.not. (abs(v2) <= huge(1.0_wp))) then
           if (worst == 0) then
@@ -566,6 +606,7 @@ contains
       worst = 0
       worst_dev = 0.0_wp
       do i = 1, p%n
+        if (p%ghost(i) /= 0) cycle
         dev = max(lo - p%rho(i), p%rho(i) - hi)
         if (dev > worst_dev) then
           worst_dev = dev
@@ -586,6 +627,7 @@ contains
       worst_axis = 0
       worst_dev = 0.0_wp
       do i = 1, p%n
+        if (p%ghost(i) /= 0) cycle
         do d = 1, opt%dim
           if (opt%periodic(d) == 1) cycle
           dev = max(opt%domain_min(d) - p%pos(d, i), p%pos(d, i) - opt%domain_max(d))

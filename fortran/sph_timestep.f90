@@ -5,6 +5,7 @@
 module sph_timestep
   use sph_kinds, only: wp
   use sph_particles, only: particles_t, kind_fluid
+  use sph_transport, only: transport_t, transport_max
   implicit none
   private
   public :: timestep_limit, explicit_viscous_number
@@ -17,12 +18,14 @@ contains
   !> The stable time step for the current rates of the fluid particles.
   !> viscous_number: the largest nu dt / h^2 (default explicit_viscous_number; a leap-frog step
   !> needs less, sph_solver).
-  function timestep_limit(p, h, cfl, nu0, viscous_number) result(dt)
+  !> t: the ranks of a decomposed run (the maxima are taken over all of them).
+  function timestep_limit(p, h, cfl, nu0, viscous_number, t) result(dt)
     type(particles_t), intent(in) :: p
     real(wp), intent(in) :: h, cfl, nu0
     real(wp), intent(in), optional :: viscous_number
+    type(transport_t), intent(in), optional :: t
     real(wp) :: dt
-    real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv, vn
+    real(wp) :: acc_max2, c_max, visc_max, dt_f, dt_cv, vn, maxima(3)
     integer :: i
 
     acc_max2 = 0.0_wp
@@ -30,12 +33,17 @@ contains
     visc_max = 0.0_wp
     !$omp parallel do default(none) shared(p) private(i) reduction(max: acc_max2, c_max, visc_max)
     do i = 1, p%n
-      if (p%kind(i) /= kind_fluid) cycle
+      if (p%kind(i) /= kind_fluid .or. p%ghost(i) /= 0) cycle
       acc_max2 = max(acc_max2, sum(p%acc(:, i)**2))
       c_max = max(c_max, p%sound(i))
       visc_max = max(visc_max, p%visc_rate(i))
     end do
     !$omp end parallel do
+    if (present(t)) then
+      maxima = [acc_max2, c_max, visc_max]
+      call transport_max(t, maxima)
+      acc_max2 = maxima(1); c_max = maxima(2); visc_max = maxima(3)
+    end if
     dt_f = huge(1.0_wp)
     if (acc_max2 > 0.0_wp) dt_f = sqrt(h / sqrt(acc_max2))
     dt_cv = h / (c_max + h * visc_max)

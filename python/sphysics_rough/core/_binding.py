@@ -89,6 +89,20 @@ class CoreSolver:
         af = np.ascontiguousarray(af, dtype=np.float64)
         _call("api_set_drag_profile", self._s, z, af, error=ConfigError)
 
+    # -- several processes (sph_parallel) -------------------------------------------------
+    def parallel_start(self, comm) -> None:
+        """Splits the run over the ranks of ``comm`` (an mpi4py communicator), after setup, every
+        rank holding the same particles. Particle views are stale after every advance then."""
+        _call("api_parallel_start", self._s, int(comm.py2f()), error=ConfigError)
+
+    def parallel_info(self) -> dict[str, int]:
+        """built_with_mpi, decomposed, rank, ranks, owned (particles advanced here), halo
+        (copies of other ranks' particles here), rebuilds."""
+        info = np.zeros(7, dtype=np.int32)
+        _api().api_parallel_info(self._s, info)
+        keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds")
+        return dict(zip(keys, (int(v) for v in info)))
+
     def diagnostics(self) -> dict[str, float]:
         out = np.zeros(N_DIAGNOSTICS, dtype=np.float64, order="F")
         _call("api_diagnostics", self._s, out, error=ConfigError)

@@ -12,6 +12,7 @@ import numpy as np
 import pandas as pd
 
 from . import checkpoint, io, resources
+from .. import errors
 from ..model import core_schema, geometry
 from ._binding import CoreSolver, SimulationError, set_num_threads
 from ..model.config import CaseConfig
@@ -184,6 +185,38 @@ class Simulation:
             "mass": core.view("mass")[order].copy(),
             "kind": core.view("kind")[order].copy(),
         }
+
+    # -- one run over several processes (docs/parallel.md) --------------------------------
+    def start_parallel(self, comm) -> dict[str, int]:
+        """Splits this run over the ranks of the mpi4py communicator ``comm`` (every rank built the
+        same case): from here each rank advances the particles of its slab. Returns parallel_info."""
+        if self.probes is not None:
+            raise errors.ConfigError("probes are not yet supported on several ranks: run without probes or on one rank")
+        self._core.parallel_start(comm)
+        self._comm = comm
+        return self._core.parallel_info()
+
+    def parallel_info(self) -> dict[str, int]:
+        return self._core.parallel_info()
+
+    def gather_state(self) -> dict[str, np.ndarray] | None:
+        """state() of the whole run on rank 0 (None on the other ranks) of a decomposed run;
+        state() on one process."""
+        comm = getattr(self, "_comm", None)
+        if comm is None:
+            return self.state()
+        core = self._core
+        own = core.view("ghost") == 0
+        mine = {"id": core.view("id")[own].copy(), "pos": core.view("pos").T[own].copy(),
+                "vel": core.view("vel").T[own].copy(), "rho": core.view("rho")[own].copy(),
+                "press": core.view("press")[own].copy(), "mass": core.view("mass")[own].copy(),
+                "kind": core.view("kind")[own].copy()}
+        parts = comm.gather(mine, root=0)
+        if comm.Get_rank() != 0:
+            return None
+        joined = {key: np.concatenate([p[key] for p in parts]) for key in mine}
+        order = np.argsort(joined.pop("id"), kind="stable")
+        return {key: value[order] for key, value in joined.items()}
 
     def output_fields(self) -> dict[str, np.ndarray]:
         """Derived per-particle fields for the snapshots, in original particle order: the SPS

@@ -1,0 +1,428 @@
+!> Domain decomposition of one run over MPI ranks: slabs of whole cell columns along x.
+!>
+!> Each rank owns the particles (fluid and walls) whose neighbour cell lies in its columns and
+!> holds, after them in cell order, halo copies (p%ghost = 1) of every particle in the one
+!> column on either side (the cell side is at least 2h + skin, so one column holds every
+!> listed neighbour), across the periodic seam too. The grid stays the global grid: cell
+!> indices, the sweep order, the seam's minimum image are those of a one-process run.
+!>
+!> Same answer as one process, bitwise: a particle's pair sums run over its list in sweep order
+!> (cells in offset order, a cell's particles in sorted order), so they match where every cell
+!> holds the same particles in the same order. One process sorts by cell, stably, at each
+!> rebuild: within a cell, particles keep their order of the last rebuild, that is (previous
+!> cell, previous place in it). Here each rank sorts what it owns by (new cell, previous cell),
+!> stably: a previous cell belonged to one rank, which sends its particles in their order, so
+!> the ties keep the one-process order. Halo copies arrive from their owner in its order.
+!> Everything global is an exact reduction: maxima (time step, rebuild decision, checks) and
+!> fixed-point sums (sph_exact_sum).
+!>
+!> Between rebuilds the halo set is fixed and refreshed from the owners before each use
+!> (parallel_refresh): at the start of a force evaluation, after the wall velocities, before a
+!> density filter. Migration happens at rebuilds only; particles never leave between them.
+module sph_parallel
+  use sph_kinds, only: wp, max_dim, errmsg_len
+  use sph_transport, only: transport_t, transport_open, transport_max, transport_alltoallv, transport_built_with_mpi
+  use sph_particles, only: particles_t, particles_alloc, particles_pack, particles_unpack, particles_record_size, &
+                           kind_fluid
+  use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2
+  use, intrinsic :: iso_fortran_env, only: int64
+  implicit none
+  private
+  public :: parallel_t, parallel_start, parallel_grid_update, parallel_refresh, parallel_owned_count
+  public :: refresh_all, refresh_vel_visc
+
+  integer, parameter :: refresh_all = 0, refresh_vel_visc = 1
+  !> relative cost of a wall particle against a fluid one in the column balance (walls list fluid only)
+  real(wp), parameter :: wall_weight = 0.25_wp
+
+  type parallel_t
+    logical :: active = .false.
+    type(transport_t) :: t
+    integer, allocatable :: col_owner(:)   !< (0:nc(1)-1) rank owning each cell column
+    integer, allocatable :: col_lo(:), col_hi(:)  !< (nranks) first and last column of each rank
+    integer, allocatable :: cell(:)        !< (n) cell of each local particle at the last rebuild (0 before)
+    !> halo refresh: to rank q - 1 go send_idx(send_ptr(q) + 1 : send_ptr(q + 1)); from it arrive the
+    !> copies at recv_idx(recv_ptr(q) + 1 : recv_ptr(q + 1)), in that order
+    integer, allocatable :: send_idx(:), send_ptr(:), recv_idx(:), recv_ptr(:)
+    real(wp), allocatable :: sbuf(:, :), rbuf(:, :)   !< message buffers of whole records
+    real(wp), allocatable :: vbuf_s(:, :), vbuf_r(:, :) !< and of the wall velocities
+    integer :: rebuilds = 0
+  end type parallel_t
+
+contains
+
+  !> Starts the decomposition on the communicator with Fortran handle `handle`, after
+  !> solver_setup. Every rank must hold the same full particle set; each keeps its own share.
+  subroutine parallel_start(par, handle, g, p, ierr, errmsg)
+    type(parallel_t), intent(inout) :: par
+    integer, intent(in) :: handle
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: ncol, nr, i, c, r, ic(max_dim), n_keep
+    real(wp) :: weight(0:g%nc(1) - 1), total, acc
+    integer, allocatable :: keep(:)
+
+    errmsg = ''
+    if (.not. transport_built_with_mpi) then
+      ierr = 1
+      errmsg = 'this build has no MPI: reinstall with OpenMPI present (tools/setup.sh installs it) to run on ranks'
+      return
+    end if
+    call transport_open(par%t, handle, ierr)
+    if (ierr /= 0) then
+      errmsg = 'MPI is not initialised (start the run under mpirun, with mpi4py imported)'
+      return
+    end if
+    ncol = g%nc(1)
+    nr = par%t%nranks
+    if (nr > ncol .or. (g%periodic(1) == 1 .and. nr > 1 .and. ncol < 2 * nr .and. ncol - (ncol / nr + 1) < 2)) then
+      ierr = 1
+      write (errmsg, '(a,i0,a,i0,a)') 'too many ranks: the domain has ', ncol, ' neighbour-cell columns along x for ', &
+        nr, ' ranks (each rank needs one column, and on a periodic axis two more outside its own): use fewer ranks'
+      return
+    end if
+    ! balance the columns by particle count (all ranks hold the same particles, so they agree)
+    weight = 0.0_wp
+    do i = 1, p%n
+      call grid_cell_coords(g, p%pos(:, i), ic)
+      weight(ic(1)) = weight(ic(1)) + merge(1.0_wp, wall_weight, p%kind(i) == kind_fluid)
+    end do
+    total = sum(weight)
+    allocate(par%col_owner(0:ncol - 1), par%col_lo(nr), par%col_hi(nr))
+    r = 1
+    acc = 0.0_wp
+    par%col_lo(1) = 0
+    do c = 0, ncol - 1
+      ! close rank r's slab where its share is reached, leaving a column for each later rank
+      if (r < nr .and. c > par%col_lo(r)) then
+        if (acc >= total * real(r, wp) / real(nr, wp) .or. ncol - c == nr - r) then
+          par%col_hi(r) = c - 1
+          r = r + 1
+          par%col_lo(r) = c
+        end if
+      end if
+      par%col_owner(c) = r - 1
+      acc = acc + weight(c)
+    end do
+    par%col_hi(nr) = ncol - 1
+    if (g%periodic(1) == 1 .and. nr > 1) then
+      do r = 1, nr
+        if (par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2) then
+          ierr = 1
+          write (errmsg, '(a,i0,a,i0,a)') 'the particles are too unevenly spread along x for ', nr, &
+            ' ranks (one slab takes all but ', ncol - (par%col_hi(r) - par%col_lo(r) + 1), ' columns): use fewer ranks'
+          return
+        end if
+      end do
+    end if
+    ! keep this rank's particles, in their order
+    allocate(keep(p%n))
+    n_keep = 0
+    do i = 1, p%n
+      call grid_cell_coords(g, p%pos(:, i), ic)
+      if (par%col_owner(ic(1)) == par%t%rank) then
+        n_keep = n_keep + 1
+        keep(n_keep) = i
+      end if
+    end do
+    call select_particles(p, keep(1:n_keep))
+    allocate(par%cell(p%n))
+    par%cell = 0
+    p%ghost = 0
+    call grid_resize(g, p%n)
+    g%list_valid = .false.
+    par%active = .true.
+    ierr = 0
+  end subroutine parallel_start
+
+  !> Number of particles this rank advances.
+  integer function parallel_owned_count(p) result(n)
+    type(particles_t), intent(in) :: p
+    n = p%n - sum(p%ghost(1:p%n))
+  end function parallel_owned_count
+
+  !> grid_update for a decomposed run: the rebuild decision over all ranks (the largest
+  !> displacement of any particle), then either a rebuild with migration and a new halo, or a
+  !> refresh of the halo copies.
+  subroutine parallel_grid_update(par, g, p)
+    type(parallel_t), intent(inout) :: par
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    real(wp) :: d2(1)
+    if (g%list_valid) then
+      d2(1) = grid_max_displacement2(g, p)
+      call transport_max(par%t, d2)
+      ! the one-process test (sph_neighbours grid_update), on the global maximum
+      if (d2(1) < (0.49_wp * g%skin)**2) then
+        call parallel_refresh(par, p, refresh_all)
+        return
+      end if
+    end if
+    call rebuild(par, g, p)
+  end subroutine parallel_grid_update
+
+  !> Copies the owners' current values into the halo copies (what = refresh_all: the whole
+  !> record; refresh_vel_visc: the wall velocities only).
+  subroutine parallel_refresh(par, p, what)
+    type(parallel_t), intent(inout) :: par
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: what
+    integer :: nr, q, k, m, rec, rcount(par%t%nranks), scount(par%t%nranks)
+    nr = par%t%nranks
+    if (nr == 1) return
+    rec = particles_record_size(p%dim)
+    if (what == refresh_vel_visc) rec = p%dim
+    m = par%send_ptr(nr + 1)
+    do q = 1, nr
+      scount(q) = par%send_ptr(q + 1) - par%send_ptr(q)
+    end do
+    if (what == refresh_vel_visc) then
+      call ensure(par%vbuf_s, rec, m)
+      do k = 1, m
+        par%vbuf_s(:, k) = p%vel_visc(:, par%send_idx(k))
+      end do
+      call transport_alltoallv(par%t, rec, par%vbuf_s, scount, par%vbuf_r, rcount)
+      do k = 1, par%recv_ptr(nr + 1)
+        p%vel_visc(:, par%recv_idx(k)) = par%vbuf_r(:, k)
+      end do
+    else
+      call ensure(par%sbuf, rec, m)
+      do k = 1, m
+        call particles_pack(p, par%send_idx(k), par%sbuf(:, k))
+      end do
+      call transport_alltoallv(par%t, rec, par%sbuf, scount, par%rbuf, rcount)
+      do k = 1, par%recv_ptr(nr + 1)
+        call particles_unpack(p, par%recv_idx(k), par%rbuf(:, k))
+      end do
+    end if
+  end subroutine parallel_refresh
+
+  !> Migration, the one-process order, a new halo, then the list (grid_update on sorted particles).
+  subroutine rebuild(par, g, p)
+    type(parallel_t), intent(inout) :: par
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    integer :: nr, me, rec, i, k, q, m, n_own, n_ghost, n_loc, col, ic(max_dim), pos_k
+    integer :: scount(par%t%nranks), rcount(par%t%nranks), fill(par%t%nranks + 1)
+    integer, allocatable :: dest(:), perm(:), final(:), send_of(:), new_cell(:)
+    integer(int64), allocatable :: key(:)
+    real(wp), allocatable :: own(:, :), ghosts(:, :), all_rec(:, :)
+    logical :: to_q
+
+    nr = par%t%nranks
+    me = par%t%rank
+    rec = particles_record_size(p%dim)
+    par%rebuilds = par%rebuilds + 1
+
+    ! 1. every owned particle to the owner of its new cell, with its previous cell
+    allocate(dest(p%n))
+    scount = 0
+    do i = 1, p%n
+      dest(i) = -1
+      if (p%ghost(i) /= 0) cycle
+      call grid_cell_coords(g, p%pos(:, i), ic)
+      dest(i) = par%col_owner(ic(1))
+      scount(dest(i) + 1) = scount(dest(i) + 1) + 1
+    end do
+    fill(1) = 0
+    do q = 1, nr
+      fill(q + 1) = fill(q) + scount(q)
+    end do
+    call ensure(par%sbuf, rec + 1, fill(nr + 1))
+    do i = 1, p%n
+      if (dest(i) < 0) cycle
+      fill(dest(i) + 1) = fill(dest(i) + 1) + 1
+      k = fill(dest(i) + 1)
+      call particles_pack(p, i, par%sbuf(1:rec, k))
+      par%sbuf(rec + 1, k) = real(par%cell(i), wp)
+    end do
+    call transport_alltoallv(par%t, rec + 1, par%sbuf, scount, par%rbuf, rcount)
+    n_own = sum(rcount)
+
+    ! 2. what this rank owns now, in the one-process order: stably by (new cell, previous cell)
+    allocate(key(n_own), new_cell(n_own))
+    do k = 1, n_own
+      new_cell(k) = cell_index(g, par%rbuf(1:p%dim, k))
+      key(k) = int(new_cell(k), int64) * int(g%ncell + 1, int64) + int(nint(par%rbuf(rec + 1, k)), int64)
+    end do
+    call stable_sort(key, perm)
+    own = par%rbuf(1:rec, perm)
+    new_cell = new_cell(perm)
+
+    ! 3. the halo: each owned particle to every other rank whose slab borders its column
+    scount = 0
+    allocate(send_of(n_own * min(2, nr - 1) + 1))
+    m = 0
+    do q = 1, nr
+      if (q - 1 == me) cycle
+      do k = 1, n_own
+        col = column_of(g, new_cell(k))
+        to_q = col == neighbour_col(g, par%col_lo(q) - 1) .or. col == neighbour_col(g, par%col_hi(q) + 1)
+        if (.not. to_q) cycle
+        m = m + 1
+        if (m > size(send_of)) call grow(send_of)
+        send_of(m) = k
+        scount(q) = scount(q) + 1
+      end do
+    end do
+    call ensure(par%sbuf, rec, m)
+    do k = 1, m
+      par%sbuf(:, k) = own(:, send_of(k))
+    end do
+    call transport_alltoallv(par%t, rec, par%sbuf, scount, par%rbuf, rcount)
+    n_ghost = sum(rcount)
+    ghosts = par%rbuf(1:rec, 1:n_ghost)
+
+    ! 4. owned and halo together, stably by cell: each cell comes whole from one rank, in its order
+    n_loc = n_own + n_ghost
+    deallocate(key)
+    allocate(key(n_loc))
+    do k = 1, n_own
+      key(k) = int(new_cell(k), int64)
+    end do
+    do k = 1, n_ghost
+      key(n_own + k) = int(cell_index(g, ghosts(1:p%dim, k)), int64)
+    end do
+    call stable_sort(key, final)
+    allocate(all_rec(rec, n_loc))
+    if (n_own > 0) all_rec(:, 1:n_own) = own
+    if (n_ghost > 0) all_rec(:, n_own + 1:n_loc) = ghosts
+
+    ! 5. the local particles, in that order
+    call particles_alloc(p, p%dim, n_loc, i)
+    if (i /= 0) error stop 'sph_parallel: out of memory for the local particles'
+    deallocate(par%cell)
+    allocate(par%cell(n_loc))
+    ! where each (owned or halo) record landed
+    deallocate(perm)
+    allocate(perm(n_loc))
+    do k = 1, n_loc
+      call particles_unpack(p, k, all_rec(:, final(k)))
+      p%ghost(k) = merge(1, 0, final(k) > n_own)
+      par%cell(k) = int(key(final(k)))
+      perm(final(k)) = k
+    end do
+
+    ! 6. the refresh lists: my copies in the order sent, theirs in the order received
+    if (allocated(par%send_idx)) deallocate(par%send_idx, par%send_ptr, par%recv_idx, par%recv_ptr)
+    allocate(par%send_idx(max(1, m)), par%send_ptr(nr + 1), par%recv_idx(max(1, n_ghost)), par%recv_ptr(nr + 1))
+    par%send_ptr(1) = 0
+    par%recv_ptr(1) = 0
+    do q = 1, nr
+      par%send_ptr(q + 1) = par%send_ptr(q) + scount(q)
+      par%recv_ptr(q + 1) = par%recv_ptr(q) + rcount(q)
+    end do
+    do k = 1, m
+      par%send_idx(k) = perm(send_of(k))
+    end do
+    do k = 1, n_ghost
+      pos_k = n_own + k
+      par%recv_idx(k) = perm(pos_k)
+    end do
+
+    ! 7. the list: binning sorted particles is the identity, so cell_start and the sweep are the
+    ! one-process ones (grid_restore_list relies on the same)
+    call grid_resize(g, n_loc)
+    g%list_valid = .false.
+    call grid_update(g, p)
+  end subroutine rebuild
+
+  !> The global cell (1-based) of position x.
+  integer function cell_index(g, x) result(c)
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(:)
+    integer :: ic(max_dim)
+    call grid_cell_coords(g, x, ic)
+    c = 1 + ic(1) + g%nc(1) * (ic(2) + g%nc(2) * ic(3))
+  end function cell_index
+
+  pure integer function column_of(g, c) result(col)
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: c
+    col = modulo(c - 1, g%nc(1))
+  end function column_of
+
+  !> Column k wrapped on a periodic x axis; -1 outside a closed one.
+  pure integer function neighbour_col(g, k) result(col)
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: k
+    col = k
+    if (k < 0 .or. k >= g%nc(1)) then
+      col = -1
+      if (g%periodic(1) == 1) col = modulo(k, g%nc(1))
+    end if
+  end function neighbour_col
+
+  !> Keeps particles keep(:), in that order.
+  subroutine select_particles(p, keep)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: keep(:)
+    real(wp), allocatable :: recs(:, :)
+    integer :: k, rec, st
+    rec = particles_record_size(p%dim)
+    allocate(recs(rec, max(1, size(keep))))
+    do k = 1, size(keep)
+      call particles_pack(p, keep(k), recs(:, k))
+    end do
+    call particles_alloc(p, p%dim, size(keep), st)
+    if (st /= 0) error stop 'sph_parallel: out of memory for the local particles'
+    do k = 1, size(keep)
+      call particles_unpack(p, k, recs(:, k))
+    end do
+  end subroutine select_particles
+
+  !> perm such that key(perm) is ascending, ties in their given order (bottom-up merge sort).
+  subroutine stable_sort(key, perm)
+    integer(int64), intent(in) :: key(:)
+    integer, allocatable, intent(out) :: perm(:)
+    integer, allocatable :: tmp(:)
+    integer :: n, width, lo, mid, hi, a, b, k
+    n = size(key)
+    allocate(perm(n), tmp(n))
+    perm = [(k, k = 1, n)]
+    width = 1
+    do while (width < n)
+      lo = 1
+      do while (lo <= n)
+        mid = min(lo + width - 1, n)
+        hi = min(lo + 2 * width - 1, n)
+        a = lo
+        b = mid + 1
+        do k = lo, hi
+          if (a <= mid .and. (b > hi .or. key(perm(min(a, n))) <= key(perm(min(b, n))))) then
+            tmp(k) = perm(a)
+            a = a + 1
+          else
+            tmp(k) = perm(b)
+            b = b + 1
+          end if
+        end do
+        lo = hi + 1
+      end do
+      perm = tmp
+      width = 2 * width
+    end do
+  end subroutine stable_sort
+
+  subroutine ensure(buf, rec, m)
+    real(wp), allocatable, intent(inout) :: buf(:, :)
+    integer, intent(in) :: rec, m
+    ! exactly rec per record (the messages take the whole array), room for m with a margin
+    if (allocated(buf)) then
+      if (size(buf, 1) == rec .and. size(buf, 2) >= m) return
+      deallocate(buf)
+    end if
+    allocate(buf(rec, max(1, m + m / 4)))
+  end subroutine ensure
+
+  subroutine grow(a)
+    integer, allocatable, intent(inout) :: a(:)
+    integer, allocatable :: b(:)
+    allocate(b(2 * size(a)))
+    b(1:size(a)) = a
+    call move_alloc(b, a)
+  end subroutine grow
+
+end module sph_parallel
