@@ -22,7 +22,7 @@ module sph_solver
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
   use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc
-  use sph_transport, only: transport_max, transport_any
+  use sph_transport, only: transport_max, transport_bcast_int, transport_bcast_text
   use sph_timers, only: n_phases, wall_seconds, phase_neighbours, phase_wall_velocity, phase_pair_forces, &
                         phase_sps, phase_body_forces, phase_integrate, phase_shifting, phase_density_relax, &
                         phase_density_filter, phase_checks, phase_probes
@@ -522,7 +522,8 @@ contains
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: i, d, worst, worst_axis
-    real(wp) :: lo, hi, dev, worst_dev, v2, worst_rho, worst_pos
+    real(wp) :: lo, hi, dev, worst_dev, v2, worst_rho, worst_pos, failed(1)
+    integer :: root, code(1)
     logical :: bad_value
     character(len=8) :: kname
 
@@ -557,13 +558,17 @@ contains
       end if
       if (s%par%active) then
         ! a failure on any rank stops every rank: the rank that holds the particle names it
-        if (transport_any(s%par%t, bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp)) then
-          if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) then
-            call name_the_failure()
-          else
-            ierr = err_nonfinite
-            errmsg = 'the run failed on another rank (its message names the particle)'
-          end if
+        failed(1) = 0.0_wp
+        if (bad_value .or. worst_rho > 0.0_wp .or. worst_pos > 0.0_wp) failed(1) = real(s%par%t%nranks - s%par%t%rank, wp)
+        call transport_max(s%par%t, failed)
+        if (failed(1) > 0.0_wp) then
+          ! the lowest failing rank names its particle; every rank reports that message
+          root = s%par%t%nranks - nint(failed(1))
+          if (root == s%par%t%rank) call name_the_failure()
+          code(1) = ierr
+          call transport_bcast_int(s%par%t, code, root)
+          ierr = code(1)
+          call transport_bcast_text(s%par%t, errmsg, root)
           return
         end if
       end if

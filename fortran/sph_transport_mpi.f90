@@ -13,7 +13,7 @@ module sph_transport
   implicit none
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
-            transport_allgather_int, transport_bcast_int, transport_any, transport_built_with_mpi
+            transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
 
   !> One communicator: its Fortran handle, this process's rank and the number of ranks.
   type transport_t
@@ -117,5 +117,13 @@ contains
     if (.not. allocated(recv)) allocate(recv(rec, max(1, total)))
     call MPI_Alltoallv(send, sc, sdisp, MPI_DOUBLE_PRECISION, recv, rc, rdisp, MPI_DOUBLE_PRECISION, comm_of(t))
   end subroutine transport_alltoallv
+
+  !> Rank root's text everywhere (an error message, so that every rank reports the same one).
+  subroutine transport_bcast_text(t, text, root)
+    type(transport_t), intent(in) :: t
+    character(len=*), intent(inout) :: text
+    integer, intent(in) :: root
+    if (t%nranks > 1) call MPI_Bcast(text, len(text), MPI_CHARACTER, root, comm_of(t))
+  end subroutine transport_bcast_text
 
 end module sph_transport

@@ -7,7 +7,7 @@ module sph_transport
   implicit none
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
-            transport_allgather_int, transport_bcast_int, transport_any, transport_built_with_mpi
+            transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
 
   type transport_t
     integer :: handle = -1
@@ -68,5 +68,11 @@ contains
     allocate(recv(rec, max(1, scount(1))))
     if (scount(1) > 0) recv(:, 1:scount(1)) = send(:, 1:scount(1))
   end subroutine transport_alltoallv
+
+  subroutine transport_bcast_text(t, text, root)
+    type(transport_t), intent(in) :: t
+    character(len=*), intent(inout) :: text
+    integer, intent(in) :: root
+  end subroutine transport_bcast_text
 
 end module sph_transport

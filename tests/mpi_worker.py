@@ -29,6 +29,8 @@ def main(argv=None) -> int:
     ap.add_argument("--serial", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--overrides", default="", help="extra KEY=VALUE,... (numbers)")
+    ap.add_argument("--halo-check", action="store_true",
+                    help="check on every rank that each owned particle's neighbours within 2h are held there")
     args = ap.parse_args(argv)
 
     import sphysics_rough as sr
@@ -47,21 +49,53 @@ def main(argv=None) -> int:
         comm = MPI.COMM_WORLD
         rank = comm.Get_rank()
         info = sim.start_parallel(comm)
-    sim.advance(1e30, args.steps)
+    error = ""
+    try:
+        sim.advance(1e30, args.steps)
+    except sr.SimulationError as exc:
+        error = str(exc)
+    errors = comm.allgather(error) if comm is not None else [error]
+    if any(errors):
+        if rank == 0:
+            np.savez(args.out, errors=np.array(errors), step=sim.step)
+        return 0
     diag = sim._core.diagnostics()
     state = sim.gather_state()
-    if comm is not None:
-        info = sim.parallel_info()
-        infos = comm.gather(info, root=0)
-    else:
-        infos = [info]
+    core = sim._core
+    own = core.view("ghost") == 0
+    info = sim.parallel_info() if comm is not None else {}
+    info["owned_fluid"] = int(np.sum(own & (core.view("kind") == 0)))
+    info["missing"] = halo_missing(sim, comm) if args.halo_check else -1
+    infos = comm.gather(info, root=0) if comm is not None else [info]
     if rank == 0:
         np.savez(args.out, **state, time=sim.time, step=sim.step,
                  diagnostics=np.array([diag[k] for k in sorted(diag)]),
-                 owned=np.array([i.get("owned", 0) for i in infos]),
-                 halo=np.array([i.get("halo", 0) for i in infos]),
-                 rebuilds=np.array([i.get("rebuilds", 0) for i in infos]))
+                 **{key: np.array([i.get(key, 0) for i in infos])
+                    for key in ("owned", "halo", "rebuilds", "owned_fluid", "missing")})
     return 0
+
+
+def halo_missing(sim, comm) -> int:
+    """Pairs within 2h of an owned particle (brute force over the whole run, minimum image on
+    periodic axes) whose partner this rank does not hold, owned or as a halo copy: must be 0."""
+    core = sim._core
+    ids, pos = core.view("id").copy(), core.view("pos").T.copy()
+    own = core.view("ghost") == 0
+    every = comm.allgather((ids[own], pos[own]))
+    all_ids = np.concatenate([e[0] for e in every])
+    all_pos = np.concatenate([e[1] for e in every])
+    opt = core.options
+    periodic = np.asarray(opt.periodic)[:pos.shape[1]] == 1
+    period = (np.asarray(opt.domain_max) - np.asarray(opt.domain_min))[:pos.shape[1]]
+    held = set(ids.tolist())
+    support = 2.0 * float(opt.h)
+    missing = 0
+    for x in pos[own]:
+        d = all_pos - x
+        d[:, periodic] -= period[periodic] * np.round(d[:, periodic] / period[periodic])
+        near = all_ids[np.einsum("ij,ij->i", d, d) < support * support]
+        missing += sum(1 for j in near.tolist() if j not in held)
+    return missing
 
 
 if __name__ == "__main__":

@@ -1,0 +1,118 @@
+"""One run over several MPI ranks (sph_parallel) gives the one-process answer, bitwise.
+
+Each test runs tests/mpi_worker.py once on one process and under mpirun on N ranks
+(oversubscribed: CI has 2 cores) and compares the states after the steps, in original
+particle order. The scenes cover a closed tank (dam break), the periodic seam with migration
+(2D channel), the calibrated 2D condition 8 (warm start, resolved stress: the fixed-point row
+sums), the 3D preset (symmetry plane), a slab without fluid, halo completeness against a
+brute-force neighbour search, and a failure on one rank.
+"""
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+WORKER = Path(__file__).with_name("mpi_worker.py")
+MPIRUN = shutil.which("mpirun")
+
+
+def _mpi_ready() -> str:
+    """'' where this build can run on ranks, else why not."""
+    if MPIRUN is None:
+        return "mpirun not found (tools/setup.sh installs OpenMPI)"
+    try:
+        import mpi4py  # noqa: F401
+    except ImportError:
+        return "mpi4py not installed (tools/setup.sh installs it)"
+    from sphysics_rough.core._binding import CoreSolver
+    if not CoreSolver().parallel_info()["built_with_mpi"]:
+        return "the core was built without MPI (reinstall with OpenMPI present)"
+    return ""
+
+
+REASON = _mpi_ready()
+# CI installs OpenMPI (tools/setup.sh): there a missing MPI is a failure, not a skip
+if REASON and os.environ.get("CI"):
+    pytest.fail(f"CI must run the MPI tests: {REASON}", pytrace=False)
+pytestmark = pytest.mark.skipif(bool(REASON), reason=REASON)
+
+ENV = {**os.environ, "OMPI_ALLOW_RUN_AS_ROOT": "1", "OMPI_ALLOW_RUN_AS_ROOT_CONFIRM": "1",
+       "OMPI_MCA_rmaps_base_oversubscribe": "1", "OMP_NUM_THREADS": "1"}
+
+
+def run(scene: str, steps: int, out: Path, ranks: int = 0, *extra: str) -> dict:
+    """The worker on one process (ranks = 0) or on `ranks` ranks; its .npz as a dict."""
+    cmd = [sys.executable, str(WORKER), scene, str(steps), str(out), *extra]
+    if ranks:
+        cmd = [MPIRUN, "-n", str(ranks), "--oversubscribe"] + cmd
+    else:
+        cmd.append("--serial")
+    done = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    with np.load(out) as data:
+        return {key: data[key] for key in data.files}
+
+
+def assert_bitwise(one: dict, many: dict) -> None:
+    assert int(one["step"]) == int(many["step"])
+    assert float(one["time"]) == float(many["time"])
+    for key in ("pos", "vel", "rho", "press", "mass", "kind", "diagnostics"):
+        assert one[key].shape == many[key].shape, key
+        assert np.array_equal(one[key], many[key]), f"{key} differs by {np.max(np.abs(one[key] - many[key]))}"
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+def test_periodic_channel_bitwise_on_ranks(tmp_path, ranks):
+    """The 2D channel: the periodic seam between the first and last slab, particles migrating
+    at every rebuild (300 steps, some 46 rebuilds)."""
+    one = run("channel2d", 300, tmp_path / "one.npz")
+    many = run("channel2d", 300, tmp_path / "many.npz", ranks, "--halo-check")
+    assert_bitwise(one, many)
+    assert len(many["owned"]) == ranks
+    assert many["owned"].sum() == len(one["rho"])       # every particle owned once
+    assert np.all(many["missing"] == 0)                 # every neighbour within 2h held
+    assert many["rebuilds"].min() > 10                  # the list was rebuilt (migration happened)
+    if ranks > 1:
+        assert np.all(many["halo"] > 0)
+
+
+def test_dam_break_with_a_slab_without_fluid(tmp_path):
+    """The closed tank on 5 ranks: the last slab holds walls only."""
+    one = run("dambreak", 200, tmp_path / "one.npz")
+    many = run("dambreak", 200, tmp_path / "many.npz", 5)
+    assert_bitwise(one, many)
+    assert many["owned_fluid"].min() == 0
+
+
+def test_condition8_bitwise_on_two_ranks(tmp_path):
+    """The calibrated 2D case from its warm start: the resolved stress of each row is a sum over
+    both slabs (sph_exact_sum), the same bits as on one process."""
+    one = run("condition8", 150, tmp_path / "one.npz")
+    many = run("condition8", 150, tmp_path / "many.npz", 2)
+    assert_bitwise(one, many)
+
+
+def test_3d_preset_bitwise_on_two_ranks(tmp_path):
+    """The 3D preset (symmetry plane at the centreline) on two ranks."""
+    one = run("channel3d", 60, tmp_path / "one.npz")
+    many = run("channel3d", 60, tmp_path / "many.npz", 2, "--halo-check")
+    assert_bitwise(one, many)
+    assert np.all(many["missing"] == 0)
+
+
+def test_a_failure_on_one_rank_stops_every_rank_with_its_message(tmp_path):
+    """A density out of its window in one slab only: every rank stops at the same step with the
+    message of the rank that holds the particle, none waits in a collective (the timeout)."""
+    overrides = ("--overrides", "time.rho_max_ratio=1.011")
+    one = run("dambreak", 300, tmp_path / "one.npz", 0, *overrides)
+    many = run("dambreak", 300, tmp_path / "many.npz", 3, *overrides)
+    assert int(many["step"]) == int(one["step"]) < 300
+    assert len(set(many["errors"].tolist())) == 1
+    assert many["errors"][0] == one["errors"][0]
+    assert "density of particle" in many["errors"][0]
