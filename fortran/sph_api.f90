@@ -4,9 +4,9 @@ module sph_api
   use sph_kinds, only: wp, errmsg_len, err_input
   use sph_particles, only: kind_fluid
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
-  use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates
+  use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates, solver_update_grid
   use sph_roughness, only: roughness_set_profile
-  use sph_neighbours, only: grid_restore_list, grid_update
+  use sph_neighbours, only: grid_restore_list
   use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence
   use sph_timers, only: phase_names_csv
   use sph_parallel, only: parallel_start, parallel_owned_count
@@ -23,7 +23,7 @@ module sph_api
   public :: api_probes_setup, api_probes_pending, api_probes_take, api_probes_sample_now
   public :: api_probes_get_state, api_probes_set_state
   public :: api_free_surface_divergence, api_phase_names
-  public :: api_parallel_start, api_parallel_info
+  public :: api_parallel_start, api_parallel_info, api_parallel_cells, api_update_grid
 
   !> Number of entries written by api_diagnostics.
   integer, parameter, public :: n_diagnostics = 12
@@ -112,6 +112,22 @@ contains
     end if
     info(7) = s%par%rebuilds
   end subroutine api_parallel_info
+
+  !> The neighbour cell of each local particle at the last rebuild (sph_parallel): the owned
+  !> particles of all ranks, merged stably by it, are in the one-process order (outputs, checkpoints).
+  subroutine api_parallel_cells(s, cells, ierr, errmsg)
+    type(solver_t), intent(in) :: s
+    integer, intent(inout) :: cells(:)
+    integer, intent(out) :: ierr
+    character(len=512), intent(out) :: errmsg
+    ierr = 0
+    errmsg = ''
+    if (.not. s%par%active .or. size(cells) /= s%particles%n) then
+      ierr = 1; errmsg = 'parallel cells: the run is not decomposed, or the array does not have one entry per particle'
+      return
+    end if
+    cells = s%par%cell(1:s%particles%n)
+  end subroutine api_parallel_cells
 
   !> Fluid diagnostics: mass, kinetic energy, potential energy (-m g.r), momentum(3),
   !> max speed, min and max density, particle count, boundary mass, max |acc|. The sums are
@@ -334,9 +350,23 @@ contains
     if (s%ready /= 1 .or. s%probes%active /= 1) then
       ierr = 1; errmsg = 'probes: set up the solver and define probes before sampling'; return
     end if
-    call grid_update(s%grid, s%particles)
+    call solver_update_grid(s)
     call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step)
   end subroutine api_probes_sample_now
+
+  !> Makes the neighbour list valid for the current positions (collective in a decomposed run,
+  !> where it may move particles between ranks: the local count can change).
+  subroutine api_update_grid(s, ierr, errmsg)
+    type(solver_t), intent(inout) :: s
+    integer, intent(out) :: ierr
+    character(len=512), intent(out) :: errmsg
+    ierr = 0
+    errmsg = ''
+    if (s%ready /= 1) then
+      ierr = 1; errmsg = 'update grid: the solver is not set up (call setup first)'; return
+    end if
+    call solver_update_grid(s)
+  end subroutine api_update_grid
 
   !> div r at every particle (core order; free-surface particles have div r < ~1.5 in 2D).
   !> May re-sort the particles by cell, as api_probes_sample_now.
@@ -350,11 +380,13 @@ contains
     if (s%ready /= 1) then
       ierr = 1; errmsg = 'free surface: the solver is not set up (call setup first)'; return
     end if
+    ! (collective in a decomposed run: the halo copies are refreshed, or the list rebuilt, which
+    ! changes the local count: api_update_grid first, then size divr)
+    call solver_update_grid(s)
     if (size(divr) /= s%particles%n) then
       ierr = 1; write (errmsg, '(a,i0,a,i0)') 'free surface: divr has size ', size(divr), ', needs ', s%particles%n
       return
     end if
-    call grid_update(s%grid, s%particles)
     call free_surface_divergence(s%particles, s%grid, s%kernel, divr)
   end subroutine api_free_surface_divergence
 

@@ -53,7 +53,7 @@ module sph_particles
     real(wp), allocatable :: vel_start(:,:)
     real(wp), allocatable :: rho_start(:)
     real(wp), allocatable :: shift(:,:)      !< (2*dim+1, n) particle shifting: shift, velocity and density corrections
-    real(wp), allocatable :: rwork(:)        !< scratch for permutations, dim*dim*n
+    real(wp), allocatable :: rwork(:)        !< scratch for permutations, max(dim*dim, 2*dim+1)*n
     !> (pair_fields_of(dim), n) what the pair loop reads of a neighbour, one record per particle, packed
     !> at each force evaluation (sph_forces): one or two cache lines per neighbour instead of one
     !> per field; never permuted or saved
@@ -91,7 +91,7 @@ contains
              p%vel_start(dim, n), p%vel_grad(dim * dim, n), p%sps_tau(dim * dim, n), p%sps_nl(dim * dim, n), p%nu_t(n), &
              p%drag_acc(n), p%sps_resolved(3, n), stat=st(1))
     allocate(p%rho(n), p%mass(n), p%press(n), p%sound(n), p%p_over_rho2(n), p%drho(n), &
-             p%visc_rate(n), p%rho_start(n), p%rwork(dim * dim * n), stat=st(2))
+             p%visc_rate(n), p%rho_start(n), p%rwork(max(dim * dim, 2 * dim + 1) * n), stat=st(2))
     allocate(p%kind(n), p%id(n), p%iwork(n), p%ghost(n), p%shift(2 * dim + 1, n), p%pair_fields(pair_fields_of(dim), n), &
              stat=st(3))
     stat = maxval(abs(st))
@@ -160,6 +160,9 @@ contains
     call permute_scalar(p%drho)
     call permute_scalar(p%visc_rate)
     call permute_scalar(p%rho_start)
+    ! the shift of the last evaluation is consumed in its step, but a checkpoint keeps it: it
+    ! follows its particle, so that the file is the same however the run was split
+    call permute_vector(p%shift)
     call permute_int(p%kind)
     call permute_int(p%id)
     call permute_int(p%ghost)
@@ -223,7 +226,7 @@ contains
   !> particles_permute moves (the state, its rates and the start-of-step copy; not the scratch).
   pure integer function particles_record_size(dim) result(m)
     integer, intent(in) :: dim
-    m = 7 * dim + 3 * dim * dim + 3 + 10 + 2
+    m = 7 * dim + 3 * dim * dim + 3 + 10 + 2 + (2 * dim + 1)
   end function particles_record_size
 
   !> Particle i's record into rec (integers stored exactly as reals), for the messages between
@@ -250,7 +253,8 @@ contains
     rec(k + 1) = p%nu_t(i); rec(k + 2) = p%drag_acc(i); rec(k + 3) = p%rho(i); rec(k + 4) = p%mass(i)
     rec(k + 5) = p%press(i); rec(k + 6) = p%sound(i); rec(k + 7) = p%p_over_rho2(i); rec(k + 8) = p%drho(i)
     rec(k + 9) = p%visc_rate(i); rec(k + 10) = p%rho_start(i); k = k + 10
-    rec(k + 1) = real(p%kind(i), wp); rec(k + 2) = real(p%id(i), wp)
+    rec(k + 1) = real(p%kind(i), wp); rec(k + 2) = real(p%id(i), wp); k = k + 2
+    rec(k + 1:k + 2 * d + 1) = p%shift(:, i)
   end subroutine particles_pack
 
   !> The inverse of particles_pack: rec into particle i.
@@ -276,7 +280,8 @@ contains
     p%nu_t(i) = rec(k + 1); p%drag_acc(i) = rec(k + 2); p%rho(i) = rec(k + 3); p%mass(i) = rec(k + 4)
     p%press(i) = rec(k + 5); p%sound(i) = rec(k + 6); p%p_over_rho2(i) = rec(k + 7); p%drho(i) = rec(k + 8)
     p%visc_rate(i) = rec(k + 9); p%rho_start(i) = rec(k + 10); k = k + 10
-    p%kind(i) = nint(rec(k + 1)); p%id(i) = nint(rec(k + 2))
+    p%kind(i) = nint(rec(k + 1)); p%id(i) = nint(rec(k + 2)); k = k + 2
+    p%shift(:, i) = rec(k + 1:k + 2 * d + 1)
   end subroutine particles_unpack
 
 end module sph_particles

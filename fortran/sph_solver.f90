@@ -29,7 +29,7 @@ module sph_solver
   implicit none
   private
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
-  public :: solver_evaluate_rates
+  public :: solver_evaluate_rates, solver_update_grid
 
   !> steps between two density relaxations (sph_density_relaxation)
   integer, parameter :: relax_interval = 10
@@ -207,7 +207,7 @@ contains
     t = wall_seconds()
     call wrap_domain(s)
     call lap(s, phase_checks, t)
-    call update_grid(s)
+    call solver_update_grid(s)
     call lap(s, phase_neighbours, t)
     call boundary_wall_velocity(s%particles, s%grid, s%kernel, s%opt%wall_no_slip == 1, ierr)
     if (ierr /= 0) then
@@ -250,14 +250,14 @@ contains
 
   !> The neighbour list valid for the current positions: grid_update, or across the ranks of a
   !> decomposed run (sph_parallel: the shared rebuild decision, migration, the halo).
-  subroutine update_grid(s)
+  subroutine solver_update_grid(s)
     type(solver_t), intent(inout) :: s
     if (s%par%active) then
       call parallel_grid_update(s%par, s%grid, s%particles)
     else
       call grid_update(s%grid, s%particles)
     end if
-  end subroutine update_grid
+  end subroutine solver_update_grid
 
   !> The largest eddy viscosity of the particles this process advances, over all ranks.
   real(wp) function largest_eddy_viscosity(s) result(nu_max)
@@ -412,7 +412,7 @@ contains
     ! the relaxation is slow (tau of 0.1-1 s against steps of 1e-4 s): every relax_interval steps
     ! with the rate of that many steps costs a tenth and acts the same
     if (s%opt%density_relax_time > 0.0_wp .and. every_nth(s%step, relax_interval)) then
-      call update_grid(s)
+      call solver_update_grid(s)
       call lap(s, phase_neighbours, t)
       if (verlet_synced(s)) call save_density(s%particles)
       call density_relax(s%particles, s%grid, s%kernel, relax_interval * dt, s%opt%density_relax_time, &
@@ -426,7 +426,7 @@ contains
     end if
     ! density filters (the case allows one of them)
     if (every_nth(s%step, s%opt%shepard_interval) .or. every_nth(s%step, s%opt%mls_interval)) then
-      call update_grid(s)
+      call solver_update_grid(s)
       call lap(s, phase_neighbours, t)
       if (verlet_synced(s)) call save_density(s%particles)
       if (every_nth(s%step, s%opt%shepard_interval)) then

@@ -29,6 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--serial", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--overrides", default="", help="extra KEY=VALUE,... (numbers)")
+    ap.add_argument("--run-dir", default="", help="Simulation.run into this folder (STEPS: simulated ms) instead")
     ap.add_argument("--halo-check", action="store_true",
                     help="check on every rank that each owned particle's neighbours within 2h are held there")
     args = ap.parse_args(argv)
@@ -49,6 +50,12 @@ def main(argv=None) -> int:
         comm = MPI.COMM_WORLD
         rank = comm.Get_rank()
         info = sim.start_parallel(comm)
+    if args.run_dir:
+        until = sim.time + args.steps * 1e-3
+        sim.run(until=until, output_every=(until - sim.time) / 4, output_dir=args.run_dir, progress=False)
+        if rank == 0:
+            np.savez(args.out, step=sim.step, time=sim.time)
+        return 0
     error = ""
     try:
         sim.advance(1e30, args.steps)

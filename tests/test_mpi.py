@@ -116,3 +116,30 @@ def test_a_failure_on_one_rank_stops_every_rank_with_its_message(tmp_path):
     assert len(set(many["errors"].tolist())) == 1
     assert many["errors"][0] == one["errors"][0]
     assert "density of particle" in many["errors"][0]
+
+
+def _h5_tree(path: Path) -> dict:
+    import h5py
+    out = {}
+    with h5py.File(path, "r") as fh:
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset) and name.split("/")[-1] not in ("wall_time", "particle_steps_per_s"):
+                out[name] = obj[()]
+        fh.visititems(visit)
+    return out
+
+
+def test_run_folder_is_the_one_process_folder(tmp_path):
+    """Simulation.run on 3 ranks writes the files of the run on one process: snapshots,
+    diagnostics and the checkpoint (rank 0 gathers, in the one-process order), every dataset
+    bitwise but the wall-clock columns."""
+    one, many = tmp_path / "one", tmp_path / "many"
+    run("channel2d", 40, tmp_path / "x.npz", 0, "--run-dir", str(one))
+    run("channel2d", 40, tmp_path / "x.npz", 3, "--run-dir", str(many))
+    files = sorted(p.relative_to(one) for p in one.rglob("*.h5"))
+    assert len(files) >= 6 and sorted(p.relative_to(many) for p in many.rglob("*.h5")) == files
+    for name in files:
+        a, b = _h5_tree(one / name), _h5_tree(many / name)
+        assert a.keys() == b.keys(), name
+        for key in a:
+            assert np.array_equal(a[key], b[key]), f"{name}:{key}"

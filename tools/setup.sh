@@ -1,12 +1,15 @@
 #!/usr/bin/env bash
-# Sets up sphysics_rough on a fresh Debian machine: gfortran and Python headers (apt, only
-# if missing), a virtual environment in .venv, the build tools and the package itself
+# Sets up sphysics_rough on a fresh Debian machine: gfortran, OpenMPI and Python headers (apt,
+# only if missing), a virtual environment in .venv, the build tools and the package itself
 # (editable, so Fortran edits rebuild on the next import). Safe to run again.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 missing=()
 command -v gfortran >/dev/null 2>&1 || missing+=(gfortran)
+# OpenMPI: the core builds with MPI where meson finds it (one run over several processes,
+# docs/parallel.md); without it the build is the one-process one
+command -v mpif90 >/dev/null 2>&1 || missing+=(libopenmpi-dev openmpi-bin)
 python3 -c "import ensurepip, venv" >/dev/null 2>&1 || missing+=(python3-venv)
 python3 - <<'PY' || missing+=(python3-dev)
 import os, sys, sysconfig

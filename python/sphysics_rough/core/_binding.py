@@ -103,6 +103,12 @@ class CoreSolver:
         keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds")
         return dict(zip(keys, (int(v) for v in info)))
 
+    def parallel_cells(self) -> np.ndarray:
+        """The neighbour cell of each local particle at the last rebuild (a decomposed run)."""
+        cells = np.zeros(int(self._s.particles.n), dtype=np.int32)
+        _call("api_parallel_cells", self._s, cells, error=ConfigError)
+        return cells
+
     def diagnostics(self) -> dict[str, float]:
         out = np.zeros(N_DIAGNOSTICS, dtype=np.float64, order="F")
         _call("api_diagnostics", self._s, out, error=ConfigError)
@@ -167,6 +173,7 @@ class CoreSolver:
 
     def free_surface_divergence(self) -> np.ndarray:
         """div r of every particle, in the core's order (see view("id"))."""
+        _call("api_update_grid", self._s, error=ConfigError)   # (it may change a rank's count)
         out = np.zeros(int(self._s.particles.n), dtype=np.float64)
         _call("api_free_surface_divergence", self._s, out, error=ConfigError)
         return out

@@ -2,6 +2,7 @@
 Fortran core and advances it, writing HDF5 snapshots and diagnostics as it goes."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import sys
@@ -67,6 +68,10 @@ class Simulation:
         self._rates_stale = False     # True after restoring a checkpoint without its last rates
         self.output_dir: Path | None = None
         self._resume_schedule = None   # set by checkpoint.restore: the run continues its outputs
+        # a decomposed run (start_parallel): its communicator; rank 0 alone reads and writes files
+        self._comm = None
+        self._io_rank = True
+        self._gathered_core = None
 
     # -- set-up -------------------------------------------------------------------------
     def _load(self, ps: geometry.ParticleSet) -> None:
@@ -136,7 +141,7 @@ class Simulation:
     # -- the state a checkpoint carries ---------------------------------------------------
     def core_arrays(self, names) -> dict[str, np.ndarray]:
         """Views of the named per-particle core arrays, in the core's (cell-sorted) order."""
-        return {name: self._core.view(name) for name in names}
+        return {name: self._reader.view(name) for name in names}
 
     def core_clock(self) -> dict:
         core = self._core
@@ -144,7 +149,7 @@ class Simulation:
 
     def neighbour_reference(self) -> np.ndarray | None:
         """The positions of the last neighbour-list build (None before the first)."""
-        return self._core.neighbour_reference()
+        return self._reader.neighbour_reference()
 
     def restore_core(self, arrays: dict, clock: dict, neighbour_reference=None) -> None:
         """Overwrites the core's arrays and clock (a checkpoint of the same case) and rebuilds its
@@ -175,7 +180,7 @@ class Simulation:
 
     def state(self) -> dict[str, np.ndarray]:
         """A copy of the particle state in original particle order; vectors are (n, dim)."""
-        core = self._core
+        core = self._reader
         order = np.argsort(core.view("id"), kind="stable")
         return {
             "pos": core.view("pos").T[order].copy(),
@@ -194,40 +199,53 @@ class Simulation:
             raise errors.ConfigError("probes are not yet supported on several ranks: run without probes or on one rank")
         self._core.parallel_start(comm)
         self._comm = comm
+        self._io_rank = comm.Get_rank() == 0
         return self._core.parallel_info()
+
+    @property
+    def _reader(self):
+        """Where outputs read the particle arrays: the core, or on rank 0 of a decomposed run
+        during an output, the whole run gathered in the one-process order (_gathered)."""
+        return self._gathered_core if self._gathered_core is not None else self._core
+
+    @contextlib.contextmanager
+    def _gathered(self):
+        """Collective in a decomposed run: rank 0 reads the whole run (every rank's own particles
+        merged by their cell at the last rebuild, which is the one-process order) while the block
+        runs; yields whether this process is the one that reads and writes (always on one process)."""
+        if self._comm is None:
+            yield True
+            return
+        gathered = _GatheredCore.collect(self._core, self._comm)
+        self._gathered_core = gathered
+        try:
+            yield gathered is not None
+        finally:
+            self._gathered_core = None
 
     def parallel_info(self) -> dict[str, int]:
         return self._core.parallel_info()
 
     def gather_state(self) -> dict[str, np.ndarray] | None:
         """state() of the whole run on rank 0 (None on the other ranks) of a decomposed run;
-        state() on one process."""
-        comm = getattr(self, "_comm", None)
-        if comm is None:
-            return self.state()
-        core = self._core
-        own = core.view("ghost") == 0
-        mine = {"id": core.view("id")[own].copy(), "pos": core.view("pos").T[own].copy(),
-                "vel": core.view("vel").T[own].copy(), "rho": core.view("rho")[own].copy(),
-                "press": core.view("press")[own].copy(), "mass": core.view("mass")[own].copy(),
-                "kind": core.view("kind")[own].copy()}
-        parts = comm.gather(mine, root=0)
-        if comm.Get_rank() != 0:
-            return None
-        joined = {key: np.concatenate([p[key] for p in parts]) for key in mine}
-        order = np.argsort(joined.pop("id"), kind="stable")
-        return {key: value[order] for key, value in joined.items()}
+        state() on one process. Collective."""
+        with self._gathered() as root:
+            return self.state() if root else None
 
     def output_fields(self) -> dict[str, np.ndarray]:
         """Derived per-particle fields for the snapshots, in original particle order: the SPS
         eddy viscosity (runs with an SPS closure), div r and the free-surface flag (fluid with
         div r below probes.surface_threshold, as the wave probes use it)."""
-        core = self._core
+        core = self._reader
+        # div r first: its neighbour search may re-sort the particles by cell, and the order
+        # must be that of the arrays after it (before 2026-12-22 a re-sort here scrambled div r
+        # and the free-surface flag of that snapshot)
+        div_r = core.free_surface_divergence()
         order = np.argsort(core.view("id"), kind="stable")
+        div_r = div_r[order]
         out = {}
         if self.config.physics.viscosity in ("sps", "sps_modified"):
             out["nu_t"] = core.view("nu_t")[order].copy()
-        div_r = core.free_surface_divergence()[order]
         fluid = core.view("kind")[order] == geometry.FLUID
         out["div_r"] = div_r
         out["free_surface"] = (fluid & (div_r < self.config.probes.surface_threshold)).astype(np.int8)
@@ -245,21 +263,29 @@ class Simulation:
         return pd.DataFrame(self._diag_rows)
 
     def _record(self, wall: float, particle_steps_per_s: float) -> dict:
-        d = self._core.diagnostics()
+        d = self._core.diagnostics()   # (over all ranks in a decomposed run)
+        with self._gathered() as root:
+            row = self._record_row(d, wall, particle_steps_per_s) if root else None
+        if self._comm is not None:
+            row = self._comm.bcast(row, root=0)
+        self._diag_rows.append(row)
+        return row
+
+    def _record_row(self, d: dict, wall: float, particle_steps_per_s: float) -> dict:
         row = {"time": self.time, "step": self.step, "dt": self._core.dt_last or self.dt}
         row.update(d)
-        pos = self._core.view("pos")
-        fluid = self._core.view("kind") == geometry.FLUID
+        pos = self._reader.view("pos")
+        fluid = self._reader.view("kind") == geometry.FLUID
         row["fluid_x_max"] = float(pos[0, fluid].max())
         row["fluid_z_max"] = float(pos[-1, fluid].max())
         # bulk velocity: mean streamwise velocity of the fluid above the datum (flow depth)
         above = fluid & (pos[-1] > self.config.datum)
-        row["bulk_u"] = float(self._core.view("vel")[0, above].mean()) if above.any() else 0.0
+        # exact sums (math.fsum): the same bits whatever the memory layout or the number of ranks
+        row["bulk_u"] = math.fsum(self._reader.view("vel")[0, above]) / int(above.sum()) if above.any() else 0.0
         if self.config.geometry.type == "rough_channel":
             row.update(self._momentum_budget(fluid))
         row["wall_time"] = wall
         row["particle_steps_per_s"] = particle_steps_per_s
-        self._diag_rows.append(row)
         return row
 
     def _momentum_budget(self, fluid) -> dict:
@@ -267,11 +293,11 @@ class Simulation:
         of the last force evaluation: gravity, drag (bed and side walls, as the core applied it),
         and the rest, which (pair forces between fluid particles cancelling) is the force of the
         boundary particles."""
-        cfg, core = self.config, self._core
+        cfg, core = self.config, self._reader
         m = core.view("mass")[fluid]
-        gravity = m.sum() * cfg.gravity_vector[0]
-        total = float((m * core.view("acc")[0, fluid]).sum())
-        drag = float((m * core.view("drag_acc")[fluid]).sum())
+        gravity = math.fsum(m) * cfg.gravity_vector[0]
+        total = math.fsum(m * core.view("acc")[0, fluid])
+        drag = math.fsum(m * core.view("drag_acc")[fluid])
         area = cfg.geometry.length * (cfg.geometry.width * (0.5 if cfg.geometry.symmetry_y else 1.0)
                                       if cfg.dim == 3 else 1.0)
         scale = 1.0 / (area * cfg.physics.rho0)
@@ -300,6 +326,8 @@ class Simulation:
         output_every = _time_argument("output_every", output_every)
         if output_dir is None:
             return self._run(until, output_every, None, progress, handle_signals)
+        if not self._io_rank:   # a decomposed run's other ranks: rank 0 holds the folder's lock
+            return self._run(until, output_every, output_dir, False, handle_signals)
         if not isinstance(output_dir, (str, Path)):
             raise TypeError(f"output_dir = {output_dir!r} must be a folder path (str or pathlib.Path), got "
                             f"{type(output_dir).__name__}")
@@ -338,8 +366,9 @@ class Simulation:
         try:
             if output_dir is not None:
                 self.output_dir = Path(output_dir)
-                self.output_dir.mkdir(parents=True, exist_ok=True)
-                io.atomic_text(self.output_dir / "case.toml", self.config.to_toml())
+                if self._io_rank:
+                    self.output_dir.mkdir(parents=True, exist_ok=True)
+                    io.atomic_text(self.output_dir / "case.toml", self.config.to_toml())
                 if self.probes is not None:
                     self.probes.open(self.output_dir / "probes.h5")
             t_start, wall_start, step_start = self.time, _time.perf_counter(), self.step
@@ -364,9 +393,11 @@ class Simulation:
         last_t = self.time
         try:
             while self.time < until - 1e-9 * max(self.dt, 1e-30):
-                if ckpt is not None and stop.signum is not None:   # (it came while outputs were written)
+                chunk, signum = self._agree(chunk, stop.signum)
+                if ckpt is not None and signum is not None:   # (it came while outputs were written)
                     wall = _time.perf_counter() - wall_start
-                    path = ckpt.write(self, checkpoint.Schedule(next_output, output_every, until, wall_offset + wall))
+                    path = self._checkpoint(ckpt, checkpoint.Schedule(next_output, output_every, until,
+                                                                      wall_offset + wall))
                     raise checkpoint.RunInterrupted(stop.signum, path, self.time, self.step)
                 target = min(next_output, until)
                 t0, s0 = _time.perf_counter(), self.step
@@ -396,14 +427,16 @@ class Simulation:
                         next_output += output_every * max(1, math.floor(ahead / output_every) + 1)
                     self._record(wall_offset + wall, rate)
                     self._write_outputs()
-                if ckpt is not None and (stop.signum is not None or ckpt.due(wall_offset + wall, at_output)):
+                due = ckpt is not None and ckpt.due(wall_offset + wall, at_output)
+                due, signum = self._agree(due, stop.signum)
+                if ckpt is not None and (signum is not None or due):
                     schedule = checkpoint.Schedule(next_output, output_every, until, wall_offset + wall)
-                    path = ckpt.write(self, schedule)
-                    if stop.signum is not None:
-                        raise checkpoint.RunInterrupted(stop.signum, path, self.time, self.step)
+                    path = self._checkpoint(ckpt, schedule)
+                    if signum is not None:
+                        raise checkpoint.RunInterrupted(signum, path, self.time, self.step)
             if ckpt is not None:   # the end state, so that a run can be extended with --resume
                 wall = _time.perf_counter() - wall_start
-                ckpt.write(self, checkpoint.Schedule(next_output, output_every, until, wall_offset + wall))
+                self._checkpoint(ckpt, checkpoint.Schedule(next_output, output_every, until, wall_offset + wall))
         except SimulationError:
             wall = wall_offset + _time.perf_counter() - wall_start
             self._record(wall, 0.0)
@@ -420,12 +453,78 @@ class Simulation:
     def _write_outputs(self, failed: bool = False) -> None:
         if self.output_dir is None:
             return
-        name = f"snap_{self.step:08d}{'_failed' if failed else ''}.h5"
-        case_toml = self.config.to_toml()
-        io.write_snapshot(self.output_dir / "snapshots" / name, {**self.state(), **self.output_fields()},
-                          time=self.time, step=self.step, case=self.config.name, case_toml=case_toml)
-        io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics(), dim=self.config.dim,
-                             case_toml=case_toml)
+        with self._gathered() as root:
+            if not root:
+                return
+            name = f"snap_{self.step:08d}{'_failed' if failed else ''}.h5"
+            case_toml = self.config.to_toml()
+            io.write_snapshot(self.output_dir / "snapshots" / name, {**self.state(), **self.output_fields()},
+                              time=self.time, step=self.step, case=self.config.name, case_toml=case_toml)
+            io.write_diagnostics(self.output_dir / "diagnostics.h5", self.diagnostics(), dim=self.config.dim,
+                                 case_toml=case_toml)
+
+    def _checkpoint(self, ckpt: "checkpoint.Checkpointer", schedule) -> Path:
+        """ckpt.write; in a decomposed run rank 0 writes the whole run's checkpoint (the one-process
+        file: it resumes on one process bitwise) while the others wait for it."""
+        with self._gathered() as root:
+            path = ckpt.write(self, schedule) if root else None
+        if self._comm is not None:
+            path = self._comm.bcast(path, root=0)
+            ckpt.last_wall = schedule.wall_time
+        return path
+
+    def _agree(self, value, signum):
+        """The run loop's decisions in a decomposed run, the same on every rank: rank 0's value
+        (chunk length, checkpoint due) and a stop signal that reached any rank."""
+        if self._comm is None:
+            return value, signum
+        value = self._comm.bcast(value, root=0)
+        signums = self._comm.allgather(signum)
+        return value, next((s for s in signums if s is not None), None)
+
+
+class _GatheredCore:
+    """The arrays of a decomposed run's particles on rank 0, in the one-process order: what the
+    outputs, the diagnostics row and the checkpoint read there (the CoreSolver's view interface)."""
+
+    NAMES = ("pos", "vel", "rho", "press", "mass", "kind", "id", "acc", "drag_acc", "nu_t") \
+        + tuple(checkpoint.PARTICLE_ARRAYS) + tuple(checkpoint.OPTIONAL_ARRAYS)
+
+    def __init__(self, arrays: dict, div_r: np.ndarray, reference, core) -> None:
+        self._arrays, self._div_r, self._reference, self._core = arrays, div_r, reference, core
+
+    @classmethod
+    def collect(cls, core, comm) -> "_GatheredCore | None":
+        """Collective: every rank sends its own particles with their cells; rank 0 merges them
+        stably by cell (each cell is one rank's, in its order). None on the other ranks."""
+        div_r = core.free_surface_divergence()   # first: it may rebuild the list (new arrays)
+        own = core.view("ghost") == 0
+        names = tuple(dict.fromkeys(cls.NAMES))
+        mine = {name: np.ascontiguousarray(core.view(name)[..., own]) for name in names}
+        mine["div_r"] = div_r[own]
+        ref = core.neighbour_reference()
+        mine["reference"] = None if ref is None else np.ascontiguousarray(ref[:, own])
+        parts = comm.gather((core.parallel_cells()[own], mine), root=0)
+        if comm.Get_rank() != 0:
+            return None
+        order = np.argsort(np.concatenate([p[0] for p in parts]), kind="stable")
+        joined = {name: np.concatenate([p[1][name] for p in parts], axis=-1)[..., order] for name in names}
+        div_r = np.concatenate([p[1]["div_r"] for p in parts])[order]
+        refs = [p[1]["reference"] for p in parts]
+        reference = None if any(r is None for r in refs) else np.concatenate(refs, axis=-1)[:, order]
+        return cls(joined, div_r, reference, core)
+
+    def view(self, name: str) -> np.ndarray:
+        return self._arrays[name]
+
+    def free_surface_divergence(self) -> np.ndarray:
+        return self._div_r
+
+    def neighbour_reference(self):
+        return self._reference
+
+    def __getattr__(self, name):   # the clock and the rest: the local core (the same on every rank)
+        return getattr(self._core, name)
 
 
 def _progress_bar(total: float, enabled: bool, name: str):
