@@ -142,4 +142,4 @@ def test_run_folder_is_the_one_process_folder(tmp_path):
         a, b = _h5_tree(one / name), _h5_tree(many / name)
         assert a.keys() == b.keys(), name
         for key in a:
-            assert np.array_equal(a[key], b[key]), f"{name}:{key}"
+            assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
