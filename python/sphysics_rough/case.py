@@ -23,6 +23,7 @@ from .core._binding import SimulationError
 from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
 from .model import warmstart
 from .model.config import CaseConfig
+from .model.probe_kinds import PROBE_KINDS
 from .core.simulation import Simulation, resume
 
 
@@ -146,11 +147,77 @@ def _check_flags(ap: argparse.ArgumentParser, args) -> None:
             ap.error(f"{flag} {value!r} is out of range: must be {rule}")
 
 
+def launched_ranks() -> int:
+    """The number of processes mpirun or srun started for this command (1: not launched so)."""
+    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS"):
+        if os.environ.get(key, "").isdigit():
+            return int(os.environ[key])
+    return 1
+
+
+class _Ranks:
+    """A run launched on several ranks (mpirun -n N python -m sphysics_rough.case ...): every
+    rank builds the same case; rank 0 does what a one-process run does (checks, messages, the
+    run folder, figures) and tells the others whether the run starts (`go`); they follow it
+    through the run silently (sphysics_rough.core.simulation: rank 0 writes the files)."""
+
+    def __init__(self) -> None:
+        from mpi4py import MPI
+        self.comm = MPI.COMM_WORLD
+        self.rank = self.comm.Get_rank()
+        self.size = self.comm.Get_size()
+        self.told = False
+        self.started = False    # the decomposed run began (its collectives are under way)
+        self.finished = False   # ... and ended the same way on every rank
+
+    def go(self, started: bool) -> bool:
+        """Rank 0's decision, on every rank (once)."""
+        if self.told:
+            return started
+        self.told = True
+        self.started = bool(self.comm.bcast(started, root=0))
+        return self.started
+
+    def abort_if_stranded(self) -> None:
+        """A rank leaving a started run early (an internal error, a failed write on rank 0) would
+        leave the others waiting in a collective: stop them all."""
+        if self.started and not self.finished:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            self.comm.Abort(1)
+
+
+_RANKS: _Ranks | None = None
+
+
 def main(argv: list[str] | None = None) -> int:
     """The command line; an unexpected internal error is one line (exit code 1) unless --debug
-    or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback."""
+    or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback. Under mpirun (or srun) with several ranks
+    the run is split over them (docs/parallel.md)."""
+    global _RANKS
     argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv or os.environ.get("SPHYSICS_ROUGH_DEBUG", "") not in ("", "0")
+    if launched_ranks() > 1 and _RANKS is None:
+        try:
+            _RANKS = _Ranks()
+        except ImportError:
+            print("error: launched on several ranks, but mpi4py is missing: pip install mpi4py (tools/setup.sh "
+                  "installs it)", file=sys.stderr)
+            return 2
+        if _RANKS.rank != 0:   # the other ranks: no messages, no files of their own
+            sys.stdout = open(os.devnull, "w")
+        try:
+            status = main(argv)
+        except BaseException:
+            # an error on one rank must not leave the others waiting in a collective
+            if not _RANKS.told:
+                _RANKS.go(False)
+            _RANKS.abort_if_stranded()
+            raise
+        if not _RANKS.told:
+            _RANKS.go(False)
+        _RANKS.abort_if_stranded()
+        return status
     try:
         return _main([a for a in argv if a != "--debug"])
     except Exception as exc:   # (SystemExit and KeyboardInterrupt pass)
@@ -192,6 +259,10 @@ def _main(argv: list[str]) -> int:
         print(case_list())
         return 0
     if args.resume is not None:
+        if _RANKS is not None:
+            print("error: --resume on several ranks is not supported yet: resume on one process (the checkpoint "
+                  "of a run on N ranks is the one-process checkpoint), docs/parallel.md", file=sys.stderr)
+            return 2
         return _main_resume(ap, args)
     if not args.name:
         ap.error("a case name is required (or --list)")
@@ -206,6 +277,11 @@ def _main(argv: list[str]) -> int:
         overrides["flow.warm_start"] = args.warm_start
     try:
         cfg = load_case(args.name, quick=bool(args.quick), overrides=overrides, preset=args.preset, dim=args.dim)
+        if _RANKS is not None and cfg.probes.defined:
+            print(f"note: probes are not yet split over ranks: this run on {_RANKS.size} ranks records none "
+                  f"(run on one process for the probes)")
+            cfg = load_case(args.name, quick=bool(args.quick), preset=args.preset, dim=args.dim,
+                            overrides={**overrides, **{f"probes.{kind}": [] for kind in PROBE_KINDS}})
         tag = "".join(f"-{t}" for t in (args.preset, f"{args.dim}d" if args.dim else None,
                                          "quick" if args.quick else None) if t)
         run_dir = args.out or Path("runs") / (cfg.name + tag)
@@ -217,6 +293,8 @@ def _main(argv: list[str]) -> int:
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
+    if _RANKS is not None and _RANKS.rank != 0:
+        return _follow_run(args, sim, run_dir)
     lock = _lock_or_none(run_dir)   # held from the first file removed to the last one written
     if lock is None:
         return 2
@@ -253,8 +331,36 @@ def _start_run(args, cfg: CaseConfig, sim: Simulation, run_dir: Path) -> int:
     if cfg.flow.warm_start:
         print(warmstart.describe(cfg))
     print(expected_cost(cfg, sim.n_particles, args.until))
+    if _RANKS is not None:
+        _RANKS.go(True)
+        info = sim.start_parallel(_RANKS.comm)
+        print(f"split over {info['ranks']} ranks (slabs along x), {info['owned']} particles on rank 0")
     return _run_and_report(cfg, sim, run_dir, args, until=args.until, output_every=args.output_every,
                            resume_hint=f"--resume {run_dir}")
+
+
+def _ranks_finished() -> None:
+    if _RANKS is not None:
+        _RANKS.finished = True
+
+
+def _follow_run(args, sim: Simulation, run_dir: Path) -> int:
+    """A rank other than 0: waits for rank 0's checks, then runs its slab (rank 0 writes the files)."""
+    if not _RANKS.go(False):
+        return 2
+    sim.start_parallel(_RANKS.comm)
+    try:
+        sim.run(until=args.until, output_every=args.output_every, output_dir=run_dir, progress=False,
+                handle_signals=True)
+        _ranks_finished()
+    except SimulationError:
+        _ranks_finished()
+        return 1
+    except checkpoint.RunInterrupted as exc:
+        _ranks_finished()
+        return checkpoint.exit_code(exc.signum)
+    # rank 0's figures read only files: nothing collective follows
+    return 0
 
 
 def _main_resume(ap: argparse.ArgumentParser, args) -> int:
@@ -320,10 +426,13 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
     try:
         sim.run(until=until, output_every=output_every, output_dir=run_dir,
                 progress=not args.no_progress, handle_signals=True)
+        _ranks_finished()
     except SimulationError as exc:
+        _ranks_finished()
         print(f"run stopped: {exc}\n(outputs written so far are in {run_dir})", file=sys.stderr)
         status = 1
     except checkpoint.RunInterrupted as exc:
+        _ranks_finished()
         print(f"run interrupted: {exc}\nresume with: python -m sphysics_rough.case {resume_hint}",
               file=sys.stderr)
         return checkpoint.exit_code(exc.signum)
