@@ -94,7 +94,7 @@ f90wrap_out = custom_target('f90wrap',
             'api_get_neighbour_reference', 'api_restore_neighbour_list', 'api_set_clock',
             'api_probes_setup', 'api_probes_pending', 'api_probes_take', 'api_probes_sample_now',
             'api_free_surface_divergence',
-            'api_probes_get_state', 'api_probes_set_state', 'api_phase_names', 'api_parallel_start', 'api_parallel_info', 'api_parallel_cells', 'api_update_grid',
+            'api_probes_get_state', 'api_probes_set_state', 'api_phase_names', 'api_parallel_start', 'api_parallel_info', 'api_parallel_cells', 'api_update_grid', 'api_parallel_seconds',
             '--', '@INPUT@'],
   install: true,
   install_dir: shim_install + [py.get_install_dir() / 'sphysics_rough'])

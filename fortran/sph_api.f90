@@ -6,11 +6,11 @@ module sph_api
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates, solver_update_grid
   use sph_roughness, only: roughness_set_profile
-  use sph_neighbours, only: grid_restore_list
-  use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence
+  use sph_neighbours, only: grid_restore_list, grid_cell_coords
+  use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence, probe_wave
   use sph_timers, only: phase_names_csv
   use sph_parallel, only: parallel_start, parallel_owned_count
-  use sph_transport, only: transport_max, transport_built_with_mpi
+  use sph_transport, only: transport_max, transport_built_with_mpi, transport_seconds
   use sph_exact_sum, only: fixed_kind, to_fixed, from_fixed, exact_sum_reduce
   !$ use omp_lib, only: omp_set_num_threads, omp_get_max_threads
   implicit none
@@ -23,7 +23,7 @@ module sph_api
   public :: api_probes_setup, api_probes_pending, api_probes_take, api_probes_sample_now
   public :: api_probes_get_state, api_probes_set_state
   public :: api_free_surface_divergence, api_phase_names
-  public :: api_parallel_start, api_parallel_info, api_parallel_cells, api_update_grid
+  public :: api_parallel_start, api_parallel_info, api_parallel_cells, api_update_grid, api_parallel_seconds
 
   !> Number of entries written by api_diagnostics.
   integer, parameter, public :: n_diagnostics = 12
@@ -84,15 +84,23 @@ contains
     integer, intent(in) :: comm
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
+    integer :: k, ic(3), depth
     ierr = 0
     errmsg = ''
     if (s%ready /= 1) then
       ierr = 1; errmsg = 'parallel start: call setup first'; return
     end if
+    depth = 1
     if (s%probes%active == 1) then
-      ierr = 1; errmsg = 'probes are not yet supported on several ranks: run without probes or on one rank'; return
+      if (any(s%probes%kind(1:s%probes%n) == probe_wave)) depth = 2
     end if
-    call parallel_start(s%par, comm, s%grid, s%particles, ierr, errmsg)
+    call parallel_start(s%par, comm, s%grid, s%particles, depth, ierr, errmsg)
+    if (ierr /= 0 .or. s%probes%active /= 1) return
+    ! each probe is sampled by the rank whose slab holds it
+    do k = 1, s%probes%n
+      call grid_cell_coords(s%grid, s%probes%at(:, k), ic)
+      s%probes%here(k) = merge(1, 0, s%par%col_owner(ic(1)) == s%par%t%rank)
+    end do
   end subroutine api_parallel_start
 
   !> info = [built with MPI (0/1), decomposed (0/1), rank, ranks, particles advanced here,
@@ -112,6 +120,15 @@ contains
     end if
     info(7) = s%par%rebuilds
   end subroutine api_parallel_info
+
+  !> Wall seconds of this rank in the messages since the start: reductions, particle messages
+  !> (halo refresh and migration), and the rebuilds' packing and sorting around them.
+  subroutine api_parallel_seconds(s, out)
+    type(solver_t), intent(in) :: s
+    real(wp), intent(inout) :: out(3)
+    out(1:2) = transport_seconds
+    out(3) = s%par%rebuild_seconds
+  end subroutine api_parallel_seconds
 
   !> The neighbour cell of each local particle at the last rebuild (sph_parallel): the owned
   !> particles of all ranks, merged stably by it, are in the one-process order (outputs, checkpoints).
@@ -351,7 +368,7 @@ contains
       ierr = 1; errmsg = 'probes: set up the solver and define probes before sampling'; return
     end if
     call solver_update_grid(s)
-    call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step)
+    call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step, s%par%t)
   end subroutine api_probes_sample_now
 
   !> Makes the neighbour list valid for the current positions (collective in a decomposed run,

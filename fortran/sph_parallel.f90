@@ -25,6 +25,7 @@ module sph_parallel
   use sph_particles, only: particles_t, particles_alloc, particles_pack, particles_unpack, particles_record_size, &
                            kind_fluid
   use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2
+  use sph_timers, only: wall_seconds
   use, intrinsic :: iso_fortran_env, only: int64
   implicit none
   private
@@ -47,15 +48,19 @@ module sph_parallel
     real(wp), allocatable :: sbuf(:, :), rbuf(:, :)   !< message buffers of whole records
     real(wp), allocatable :: vbuf_s(:, :), vbuf_r(:, :) !< and of the wall velocities
     integer :: rebuilds = 0
+    integer :: depth = 1                 !< halo columns on either side
+    real(wp) :: rebuild_seconds = 0.0_wp  !< wall time of the rebuilds (messages, packing, sorting; not the list)
   end type parallel_t
 
 contains
 
   !> Starts the decomposition on the communicator with Fortran handle `handle`, after
   !> solver_setup. Every rank must hold the same full particle set; each keeps its own share.
-  subroutine parallel_start(par, handle, g, p, ierr, errmsg)
+  !> halo_depth: columns of halo on either side (1: the pair loops; 2: wave probes, whose column
+  !> search reads the neighbours of particles up to h from the probe).
+  subroutine parallel_start(par, handle, g, p, halo_depth, ierr, errmsg)
     type(parallel_t), intent(inout) :: par
-    integer, intent(in) :: handle
+    integer, intent(in) :: handle, halo_depth
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
     integer, intent(out) :: ierr
@@ -77,10 +82,12 @@ contains
     end if
     ncol = g%nc(1)
     nr = par%t%nranks
-    if (nr > ncol .or. (g%periodic(1) == 1 .and. nr > 1 .and. ncol < 2 * nr .and. ncol - (ncol / nr + 1) < 2)) then
+    par%depth = halo_depth
+    if (nr > ncol .or. (g%periodic(1) == 1 .and. nr > 1 .and. ncol - (ncol / nr + 1) < 2 * par%depth)) then
       ierr = 1
-      write (errmsg, '(a,i0,a,i0,a)') 'too many ranks: the domain has ', ncol, ' neighbour-cell columns along x for ', &
-        nr, ' ranks (each rank needs one column, and on a periodic axis two more outside its own): use fewer ranks'
+      write (errmsg, '(a,i0,a,i0,a,i0,a)') 'too many ranks: the domain has ', ncol, ' neighbour-cell columns along x for ', &
+        nr, ' ranks (each rank needs one column, and on a periodic axis ', 2 * par%depth, &
+        ' more outside its own): use fewer ranks'
       return
     end if
     ! balance the columns by particle count (all ranks hold the same particles, so they agree)
@@ -109,7 +116,7 @@ contains
     par%col_hi(nr) = ncol - 1
     if (g%periodic(1) == 1 .and. nr > 1) then
       do r = 1, nr
-        if (par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2) then
+        if (par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2 * par%depth) then
           ierr = 1
           write (errmsg, '(a,i0,a,i0,a)') 'the particles are too unevenly spread along x for ', nr, &
             ' ranks (one slab takes all but ', ncol - (par%col_hi(r) - par%col_lo(r) + 1), ' columns): use fewer ranks'
@@ -210,11 +217,14 @@ contains
     integer(int64), allocatable :: key(:)
     real(wp), allocatable :: own(:, :), ghosts(:, :), all_rec(:, :)
     logical :: to_q
+    integer :: k2
+    real(wp) :: t0
 
     nr = par%t%nranks
     me = par%t%rank
     rec = particles_record_size(p%dim)
     par%rebuilds = par%rebuilds + 1
+    t0 = wall_seconds()
 
     ! 1. every owned particle to the owner of its new cell, with its previous cell
     allocate(dest(p%n))
@@ -253,13 +263,16 @@ contains
 
     ! 3. the halo: each owned particle to every other rank whose slab borders its column
     scount = 0
-    allocate(send_of(n_own * min(2, nr - 1) + 1))
+    allocate(send_of(n_own * min(2, nr - 1) + 1))   ! (grown when a deeper halo needs more)
     m = 0
     do q = 1, nr
       if (q - 1 == me) cycle
       do k = 1, n_own
         col = column_of(g, new_cell(k))
-        to_q = col == neighbour_col(g, par%col_lo(q) - 1) .or. col == neighbour_col(g, par%col_hi(q) + 1)
+        to_q = .false.
+        do k2 = 1, par%depth
+          to_q = to_q .or. col == neighbour_col(g, par%col_lo(q) - k2) .or. col == neighbour_col(g, par%col_hi(q) + k2)
+        end do
         if (.not. to_q) cycle
         m = m + 1
         if (m > size(send_of)) call grow(send_of)
@@ -322,6 +335,7 @@ contains
       par%recv_idx(k) = perm(pos_k)
     end do
 
+    par%rebuild_seconds = par%rebuild_seconds + (wall_seconds() - t0)
     ! 7. the list: binning sorted particles is the identity, so cell_start and the sweep are the
     ! one-process ones (grid_restore_list relies on the same)
     call grid_resize(g, n_loc)

@@ -47,6 +47,7 @@ module sph_probes
   use sph_options, only: options_t
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
+  use sph_transport, only: transport_t, transport_sum_disjoint
   use sph_neighbours, only: grid_t, grid_point_images, grid_point_image, grid_point_cells, &
                             grid_point_r2
   implicit none
@@ -65,6 +66,9 @@ module sph_probes
     integer :: n_cols = 0                    !< values per sample row (all probes)
     integer, allocatable :: kind(:)          !< (n) probe kind
     integer, allocatable :: col(:)           !< (n) first column of the probe's values in a sample row
+    !> (n) 1 where this process samples the probe: all in one process; in a decomposed run the rank
+    !> whose slab holds the probe (its particles there, with the halo, are all the probe reads)
+    integer, allocatable :: here(:)
     real(wp), allocatable :: at(:,:)         !< (max_dim, n) position (a wave probe: horizontal only)
     real(wp), allocatable :: node_off(:,:)   !< (max_dim, n_nodes) quadrature nodes of the volume
     real(wp), allocatable :: node_w(:)       !< (n_nodes) their weights (sum 1)
@@ -173,8 +177,9 @@ contains
     pr%next_k = 0
     pr%threshold = threshold
     pr%dz = 0.25_wp * opt%dx
-    if (allocated(pr%at)) deallocate(pr%at, pr%kind, pr%col, pr%node_off, pr%node_w, pr%fstate, pr%fstarted)
-    allocate(pr%at(max_dim, max(1, n)), pr%kind(max(1, n)), pr%col(max(1, n)))
+    if (allocated(pr%at)) deallocate(pr%at, pr%kind, pr%col, pr%here, pr%node_off, pr%node_w, pr%fstate, pr%fstarted)
+    allocate(pr%at(max_dim, max(1, n)), pr%kind(max(1, n)), pr%col(max(1, n)), pr%here(max(1, n)))
+    pr%here = 1
     pr%at = 0.0_wp
     pr%kind = 0
     pr%col = 1
@@ -255,13 +260,15 @@ contains
   end function probes_due
 
   !> Takes one sample of every probe at the current state and schedules the next one.
-  subroutine probes_sample(pr, p, g, ker, t, step)
+  !> tr: the ranks of a decomposed run (each probe sampled where it is, the row then summed).
+  subroutine probes_sample(pr, p, g, ker, t, step, tr)
     type(probes_t), intent(inout) :: pr
     type(particles_t), intent(in) :: p
     type(grid_t), intent(in) :: g
     type(kernel_t), intent(in) :: ker
     real(wp), intent(in) :: t
     integer, intent(in) :: step
+    type(transport_t), intent(in), optional :: tr
     integer :: k, slot, dim, c
     real(wp) :: v(max_dim), cov, eta, press, colour
     if (pr%active /= 1) return
@@ -276,6 +283,10 @@ contains
     !$omp parallel do schedule(dynamic, 1) private(c, v, cov, eta, press, colour)
     do k = 1, pr%n
       c = pr%col(k)
+      if (pr%here(k) == 0) then   ! another rank's probe: zeros, so that the sum over ranks is its value
+        pr%buf(c:c + probe_values(pr%kind(k), dim) - 1, slot) = 0.0_wp
+        cycle
+      end if
       select case (pr%kind(k))
       case (probe_velocity)
         call volume_velocity(pr, p, g, ker, pr%at(:, k), v, cov)
@@ -284,7 +295,6 @@ contains
       case (probe_wave)
         eta = column_elevation(pr, p, g, ker, pr%at(:, k))
         pr%buf(c, slot) = eta
-        pr%buf(c + 1, slot) = lowpass_step(pr, k, eta)
       case (probe_pressure)
         call point_pressure(p, g, ker, pr%at(:, k), press, colour)
         pr%buf(c, slot) = press
@@ -292,6 +302,11 @@ contains
       end select
     end do
     !$omp end parallel do
+    if (present(tr)) call transport_sum_disjoint(tr, pr%buf(1:pr%n_cols, slot))
+    ! the wave probes' low-pass filters, on every rank (their memory is the same everywhere)
+    do k = 1, pr%n
+      if (pr%kind(k) == probe_wave) pr%buf(pr%col(k) + 1, slot) = lowpass_step(pr, k, pr%buf(pr%col(k), slot))
+    end do
     ! the next scheduled time after t (scheduled times a long step jumped over are skipped)
     do while (pr%t0 + real(pr%next_k, wp) * pr%interval <= t + 1.0e-12_wp * pr%interval)
       pr%next_k = pr%next_k + 1

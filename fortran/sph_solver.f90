@@ -21,7 +21,7 @@ module sph_solver
   use sph_mls_filter, only: mls_filter
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
-  use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc
+  use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc, refresh_all
   use sph_transport, only: transport_max, transport_bcast_int, transport_bcast_text
   use sph_timers, only: n_phases, wall_seconds, phase_neighbours, phase_wall_velocity, phase_pair_forces, &
                         phase_sps, phase_body_forces, phase_integrate, phase_shifting, phase_density_relax, &
@@ -509,7 +509,9 @@ contains
       ! probes only read the state: the run is the same with or without them
       if (probes_due(s%probes, s%time)) then
         t = wall_seconds()
-        call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step)
+        ! the halo copies as their owners hold them now (the step moved both)
+        if (s%par%active) call parallel_refresh(s%par, s%particles, refresh_all)
+        call probes_sample(s%probes, s%particles, s%grid, s%kernel, s%time, s%step, s%par%t)
         call lap(s, phase_probes, t)
       end if
     end do

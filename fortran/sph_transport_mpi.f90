@@ -14,6 +14,7 @@ module sph_transport
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
             transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
+  public :: transport_seconds, transport_sum_disjoint
 
   !> One communicator: its Fortran handle, this process's rank and the number of ranks.
   type transport_t
@@ -23,6 +24,8 @@ module sph_transport
   end type transport_t
 
   logical, parameter :: transport_built_with_mpi = .true.
+  !> wall seconds in the messages since the start: (1) reductions, (2) particle messages (halo, migration)
+  real(wp), save :: transport_seconds(2) = 0.0_wp
 
 contains
 
@@ -53,14 +56,22 @@ contains
   subroutine transport_max(t, x)
     type(transport_t), intent(in) :: t
     real(wp), intent(inout) :: x(:)
-    if (t%nranks > 1) call MPI_Allreduce(MPI_IN_PLACE, x, size(x), MPI_DOUBLE_PRECISION, MPI_MAX, comm_of(t))
+    real(wp) :: t0
+    if (t%nranks <= 1) return
+    t0 = MPI_Wtime()
+    call MPI_Allreduce(MPI_IN_PLACE, x, size(x), MPI_DOUBLE_PRECISION, MPI_MAX, comm_of(t))
+    transport_seconds(1) = transport_seconds(1) + (MPI_Wtime() - t0)
   end subroutine transport_max
 
   !> a = sum over the ranks (integers: exact, order-independent).
   subroutine transport_sum_int64(t, a)
     type(transport_t), intent(in) :: t
     integer(int64), intent(inout) :: a(:)
-    if (t%nranks > 1) call MPI_Allreduce(MPI_IN_PLACE, a, size(a), MPI_INTEGER8, MPI_SUM, comm_of(t))
+    real(wp) :: t0
+    if (t%nranks <= 1) return
+    t0 = MPI_Wtime()
+    call MPI_Allreduce(MPI_IN_PLACE, a, size(a), MPI_INTEGER8, MPI_SUM, comm_of(t))
+    transport_seconds(1) = transport_seconds(1) + (MPI_Wtime() - t0)
   end subroutine transport_sum_int64
 
   !> True on every rank where flag is true on some rank.
@@ -101,6 +112,8 @@ contains
     real(wp), allocatable, intent(inout) :: recv(:, :)
     integer, intent(out) :: rcount(:)
     integer :: sdisp(t%nranks), rdisp(t%nranks), sc(t%nranks), rc(t%nranks), q, total
+    real(wp) :: t0
+    t0 = MPI_Wtime()
     call MPI_Alltoall(scount, 1, MPI_INTEGER, rcount, 1, MPI_INTEGER, comm_of(t))
     sdisp(1) = 0
     rdisp(1) = 0
@@ -116,6 +129,7 @@ contains
     end if
     if (.not. allocated(recv)) allocate(recv(rec, max(1, total)))
     call MPI_Alltoallv(send, sc, sdisp, MPI_DOUBLE_PRECISION, recv, rc, rdisp, MPI_DOUBLE_PRECISION, comm_of(t))
+    transport_seconds(2) = transport_seconds(2) + (MPI_Wtime() - t0)
   end subroutine transport_alltoallv
 
   !> Rank root's text everywhere (an error message, so that every rank reports the same one).
@@ -125,5 +139,17 @@ contains
     integer, intent(in) :: root
     if (t%nranks > 1) call MPI_Bcast(text, len(text), MPI_CHARACTER, root, comm_of(t))
   end subroutine transport_bcast_text
+
+  !> x = sum over the ranks, element by element. Exact only where at most one rank holds a
+  !> non-zero value (a probe sampled by the rank that owns it, zeros elsewhere).
+  subroutine transport_sum_disjoint(t, x)
+    type(transport_t), intent(in) :: t
+    real(wp), intent(inout) :: x(:)
+    real(wp) :: t0
+    if (t%nranks <= 1) return
+    t0 = MPI_Wtime()
+    call MPI_Allreduce(MPI_IN_PLACE, x, size(x), MPI_DOUBLE_PRECISION, MPI_SUM, comm_of(t))
+    transport_seconds(1) = transport_seconds(1) + (MPI_Wtime() - t0)
+  end subroutine transport_sum_disjoint
 
 end module sph_transport

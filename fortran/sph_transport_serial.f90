@@ -8,6 +8,7 @@ module sph_transport
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
             transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
+  public :: transport_seconds, transport_sum_disjoint
 
   type transport_t
     integer :: handle = -1
@@ -16,6 +17,7 @@ module sph_transport
   end type transport_t
 
   logical, parameter :: transport_built_with_mpi = .false.
+  real(wp), save :: transport_seconds(2) = 0.0_wp
 
 contains
 
@@ -74,5 +76,10 @@ contains
     character(len=*), intent(inout) :: text
     integer, intent(in) :: root
   end subroutine transport_bcast_text
+
+  subroutine transport_sum_disjoint(t, x)
+    type(transport_t), intent(in) :: t
+    real(wp), intent(inout) :: x(:)
+  end subroutine transport_sum_disjoint
 
 end module sph_transport

@@ -10,8 +10,8 @@ import sys
 
 import numpy as np
 
-# the scenes: a case, the quick variant or not, the dimension, overrides (no probes: they are not
-# split over ranks yet)
+# the scenes: a case, the quick variant or not, the dimension, overrides (no probes: the state is
+# what these compare; tests/test_mpi.py runs the case runner with them)
 NO_PROBES = {"probes.velocity": [], "probes.wave": []}
 SCENES = {
     "dambreak": ("dambreak", True, None, {}),

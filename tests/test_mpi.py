@@ -146,23 +146,27 @@ def test_run_folder_is_the_one_process_folder(tmp_path):
 
 
 def test_case_runner_on_two_ranks_writes_the_one_process_folder(tmp_path):
-    """`mpirun -n 2 python -m sphysics_rough.case condition8 --quick` (probes dropped, said so):
-    the same snapshots, diagnostics and checkpoint as the same case without probes on one process."""
-    common = ["-m", "sphysics_rough.case", "condition8", "--quick", "--until", "0.04", "--no-progress"]
+    """`mpirun -n 2 python -m sphysics_rough.case condition8 --quick`: the same snapshots,
+    diagnostics, checkpoint and probes (velocity and wave probes, each sampled by the rank whose
+    slab holds it) as the same command on one process."""
+    common = ["-m", "sphysics_rough.case", "condition8", "--quick", "--until", "0.06", "--no-progress"]
     one, many = tmp_path / "one", tmp_path / "many"
-    done = subprocess.run([sys.executable, *common, "--out", str(one), "--set", "probes.velocity=[]",
-                           "--set", "probes.wave=[]"], env=ENV, capture_output=True, text=True, timeout=600)
+    done = subprocess.run([sys.executable, *common, "--out", str(one)], env=ENV, capture_output=True, text=True,
+                          timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     done = subprocess.run([MPIRUN, "-n", "2", "--oversubscribe", sys.executable, *common, "--out", str(many)],
                           env=ENV, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
-    assert "probes are not yet split over ranks" in done.stdout
     assert done.stdout.count("done: t =") == 1          # rank 0 speaks for the run
-    for name in ["checkpoint.h5", "diagnostics.h5"] + [f"snapshots/{p.name}" for p in (one / "snapshots").iterdir()]:
+    assert "split over 2 ranks" in done.stdout
+    names = ["checkpoint.h5", "diagnostics.h5", "probes.h5"] + [f"snapshots/{p.name}"
+                                                                for p in (one / "snapshots").iterdir()]
+    for name in names:
         a, b = _h5_tree(one / name), _h5_tree(many / name)
         assert a.keys() == b.keys(), name
         for key in a:
-            assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
+            if a[key].dtype.kind in "fiu":
+                assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
 
 
 def test_resume_on_several_ranks_is_refused_with_the_way_out(tmp_path):

@@ -23,7 +23,6 @@ from .core._binding import SimulationError
 from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
 from .model import warmstart
 from .model.config import CaseConfig
-from .model.probe_kinds import PROBE_KINDS
 from .core.simulation import Simulation, resume
 
 
@@ -277,11 +276,6 @@ def _main(argv: list[str]) -> int:
         overrides["flow.warm_start"] = args.warm_start
     try:
         cfg = load_case(args.name, quick=bool(args.quick), overrides=overrides, preset=args.preset, dim=args.dim)
-        if _RANKS is not None and cfg.probes.defined:
-            print(f"note: probes are not yet split over ranks: this run on {_RANKS.size} ranks records none "
-                  f"(run on one process for the probes)")
-            cfg = load_case(args.name, quick=bool(args.quick), preset=args.preset, dim=args.dim,
-                            overrides={**overrides, **{f"probes.{kind}": [] for kind in PROBE_KINDS}})
         tag = "".join(f"-{t}" for t in (args.preset, f"{args.dim}d" if args.dim else None,
                                          "quick" if args.quick else None) if t)
         run_dir = args.out or Path("runs") / (cfg.name + tag)

@@ -103,6 +103,13 @@ class CoreSolver:
         keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds")
         return dict(zip(keys, (int(v) for v in info)))
 
+    def parallel_seconds(self) -> dict[str, float]:
+        """This rank's wall seconds in reductions, particle messages (halo, migration) and the
+        rebuilds' packing and sorting, since the start (a decomposed run; zero otherwise)."""
+        out = np.zeros(3, dtype=np.float64)
+        _api().api_parallel_seconds(self._s, out)
+        return dict(zip(("reductions", "particle_messages", "rebuild_packing"), out.tolist()))
+
     def parallel_cells(self) -> np.ndarray:
         """The neighbour cell of each local particle at the last rebuild (a decomposed run)."""
         cells = np.zeros(int(self._s.particles.n), dtype=np.int32)

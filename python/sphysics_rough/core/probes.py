@@ -102,6 +102,7 @@ class ProbeRecorder:
         self._behind: list[dict] = []              # chunks in probes.h5 that the twin lacks
         self._chunk_bytes: list | None = None       # the growing datasets' chunks (see _room)
         self._unsynced = False                     # appends since the last fsync (see state)
+        self.discard = False                       # a decomposed run's other ranks: rank 0 keeps the samples
 
     @classmethod
     def for_case(cls, core, cfg: CaseConfig) -> "ProbeRecorder | None":
@@ -250,6 +251,8 @@ class ProbeRecorder:
         m = len(taken["time"])
         if m == 0:
             return 0
+        if self.discard:
+            return m
         chunk = {"time": taken["time"], "step": taken["step"], **self._columns(taken["values"])}
         if self._path is None:
             self._memory.append(chunk)

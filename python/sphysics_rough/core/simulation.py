@@ -13,7 +13,6 @@ import numpy as np
 import pandas as pd
 
 from . import checkpoint, io, resources
-from .. import errors
 from ..model import core_schema, geometry
 from ._binding import CoreSolver, SimulationError, set_num_threads
 from ..model.config import CaseConfig
@@ -195,11 +194,11 @@ class Simulation:
     def start_parallel(self, comm) -> dict[str, int]:
         """Splits this run over the ranks of the mpi4py communicator ``comm`` (every rank built the
         same case): from here each rank advances the particles of its slab. Returns parallel_info."""
-        if self.probes is not None:
-            raise errors.ConfigError("probes are not yet supported on several ranks: run without probes or on one rank")
         self._core.parallel_start(comm)
         self._comm = comm
         self._io_rank = comm.Get_rank() == 0
+        if self.probes is not None and not self._io_rank:
+            self.probes.discard = True   # every rank holds every sample (summed over ranks); rank 0 keeps them
         return self._core.parallel_info()
 
     @property
@@ -369,7 +368,7 @@ class Simulation:
                 if self._io_rank:
                     self.output_dir.mkdir(parents=True, exist_ok=True)
                     io.atomic_text(self.output_dir / "case.toml", self.config.to_toml())
-                if self.probes is not None:
+                if self.probes is not None and self._io_rank:
                     self.probes.open(self.output_dir / "probes.h5")
             t_start, wall_start, step_start = self.time, _time.perf_counter(), self.step
             if not self._diag_rows:
