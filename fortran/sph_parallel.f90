@@ -24,7 +24,8 @@ module sph_parallel
   use sph_transport, only: transport_t, transport_open, transport_max, transport_alltoallv, transport_built_with_mpi
   use sph_particles, only: particles_t, particles_alloc, particles_pack, particles_unpack, particles_record_size, &
                            kind_fluid
-  use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2
+  use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2, &
+                            grid_restore_list
   use sph_timers, only: wall_seconds
   use, intrinsic :: iso_fortran_env, only: int64
   implicit none
@@ -68,6 +69,8 @@ contains
     integer :: ncol, nr, i, c, r, ic(max_dim), n_keep
     real(wp) :: weight(0:g%nc(1) - 1), total, acc
     integer, allocatable :: keep(:)
+    real(wp), allocatable :: ref(:, :)
+    logical :: adopt
 
     errmsg = ''
     if (.not. transport_built_with_mpi) then
@@ -90,10 +93,15 @@ contains
         ' more outside its own): use fewer ranks'
       return
     end if
+    ! a valid list (a run restored from its checkpoint): the decomposition adopts it as it stands,
+    ! by the cells of its build, with no rebuild now (a one-process run makes none either)
+    adopt = g%list_valid
+    ref = p%pos(:, 1:p%n)
+    if (adopt) ref = g%pos_build(:, 1:p%n)
     ! balance the columns by particle count (all ranks hold the same particles, so they agree)
     weight = 0.0_wp
     do i = 1, p%n
-      call grid_cell_coords(g, p%pos(:, i), ic)
+      call grid_cell_coords(g, ref(:, i), ic)
       weight(ic(1)) = weight(ic(1)) + merge(1.0_wp, wall_weight, p%kind(i) == kind_fluid)
     end do
     total = sum(weight)
@@ -124,6 +132,11 @@ contains
         end if
       end do
     end if
+    par%active = .true.
+    if (adopt) then
+      call adopt_list(par, g, p, ref, ierr, errmsg)
+      return
+    end if
     ! keep this rank's particles, in their order
     allocate(keep(p%n))
     n_keep = 0
@@ -140,9 +153,92 @@ contains
     p%ghost = 0
     call grid_resize(g, p%n)
     g%list_valid = .false.
-    par%active = .true.
     ierr = 0
   end subroutine parallel_start
+
+  !> The decomposition of a one-process state whose list is valid (every rank holds all of it, in
+  !> the cell order of its last build at positions ref): each rank keeps, in that order, the
+  !> particles of its columns and, as halo copies, those of the columns around; the refresh lists
+  !> follow from the same order on both sides; the list is rebuilt from ref as it was
+  !> (grid_restore_list). Nothing moves between ranks until the next rebuild, as in one process.
+  subroutine adopt_list(par, g, p, ref, ierr, errmsg)
+    type(parallel_t), intent(inout) :: par
+    type(grid_t), intent(inout) :: g
+    type(particles_t), intent(inout) :: p
+    real(wp), intent(in) :: ref(:, :)
+    integer, intent(out) :: ierr
+    character(len=errmsg_len), intent(out) :: errmsg
+    integer :: i, k, q, nr, me, col, owner, n_keep, ic(max_dim), m, n_ghost
+    integer, allocatable :: keep(:), cell(:), owner_of(:), sends(:, :)
+    logical, allocatable :: ghost(:)
+    real(wp), allocatable :: ref_kept(:, :)
+    nr = par%t%nranks
+    me = par%t%rank
+    allocate(keep(p%n), cell(p%n), owner_of(p%n), ghost(p%n))
+    n_keep = 0
+    do i = 1, p%n
+      call grid_cell_coords(g, ref(:, i), ic)
+      col = ic(1)
+      owner = par%col_owner(col)
+      if (owner /= me .and. .not. in_halo(par, g, col, me)) cycle
+      n_keep = n_keep + 1
+      keep(n_keep) = i
+      cell(n_keep) = 1 + ic(1) + g%nc(1) * (ic(2) + g%nc(2) * ic(3))
+      owner_of(n_keep) = owner
+      ghost(n_keep) = owner /= me
+    end do
+    ref_kept = ref(:, keep(1:n_keep))
+    call select_particles(p, keep(1:n_keep))
+    allocate(par%cell(p%n))
+    par%cell = cell(1:n_keep)
+    p%ghost = merge(1, 0, ghost(1:n_keep))
+    ! refresh lists: to q my particles in q's halo, from q its particles here, both in this order
+    allocate(sends(p%n, 2))
+    if (allocated(par%send_idx)) deallocate(par%send_idx, par%send_ptr, par%recv_idx, par%recv_ptr)
+    allocate(par%send_ptr(nr + 1), par%recv_ptr(nr + 1))
+    par%send_ptr(1) = 0
+    par%recv_ptr(1) = 0
+    m = 0
+    n_ghost = 0
+    do q = 1, nr
+      do k = 1, p%n
+        col = column_of(g, par%cell(k))
+        if (p%ghost(k) == 0 .and. q - 1 /= me .and. in_halo(par, g, col, q - 1)) then
+          m = m + 1
+          sends(m, 1) = k
+        end if
+      end do
+      par%send_ptr(q + 1) = m
+    end do
+    allocate(par%send_idx(max(1, m)))
+    par%send_idx(1:m) = sends(1:m, 1)
+    do q = 1, nr
+      do k = 1, p%n
+        if (p%ghost(k) == 1 .and. owner_of(k) == q - 1) then
+          n_ghost = n_ghost + 1
+          sends(n_ghost, 2) = k
+        end if
+      end do
+      par%recv_ptr(q + 1) = n_ghost
+    end do
+    allocate(par%recv_idx(max(1, n_ghost)))
+    par%recv_idx(1:n_ghost) = sends(1:n_ghost, 2)
+    call grid_resize(g, p%n)
+    call grid_restore_list(g, p, ref_kept, ierr, errmsg)
+  end subroutine adopt_list
+
+  !> True where column col lies in the halo of rank r (within depth columns of its slab, not its own).
+  logical function in_halo(par, g, col, r) result(yes)
+    type(parallel_t), intent(in) :: par
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: col, r
+    integer :: k
+    yes = .false.
+    if (par%col_owner(col) == r) return
+    do k = 1, par%depth
+      yes = yes .or. col == neighbour_col(g, par%col_lo(r + 1) - k) .or. col == neighbour_col(g, par%col_hi(r + 1) + k)
+    end do
+  end function in_halo
 
   !> Number of particles this rank advances.
   integer function parallel_owned_count(p) result(n)

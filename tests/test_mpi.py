@@ -169,8 +169,25 @@ def test_case_runner_on_two_ranks_writes_the_one_process_folder(tmp_path):
                 assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
 
 
-def test_resume_on_several_ranks_is_refused_with_the_way_out(tmp_path):
-    done = subprocess.run([MPIRUN, "-n", "2", "--oversubscribe", sys.executable, "-m", "sphysics_rough.case",
-                           "--resume", str(tmp_path)], env=ENV, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2
-    assert "resume on one process" in done.stderr
+def test_checkpoint_of_two_ranks_resumes_on_three_as_on_one_process(tmp_path):
+    """A run on 2 ranks, resumed on 3 (the checkpoint is the one-process file; the decomposition
+    adopts its neighbour list as it stands): every file as the run on one process resumed on one."""
+    common = ["-m", "sphysics_rough.case", "condition8", "--quick", "--no-progress"]
+    one, many = tmp_path / "one", tmp_path / "many"
+    mpi = [MPIRUN, "--oversubscribe", "-n"]
+    for cmd in ([sys.executable, *common, "--until", "0.04", "--out", str(one)],
+                [sys.executable, "-m", "sphysics_rough.case", "--resume", str(one), "--until", "0.08", "--no-progress"],
+                [*mpi, "2", sys.executable, *common, "--until", "0.04", "--out", str(many)],
+                [*mpi, "3", sys.executable, "-m", "sphysics_rough.case", "--resume", str(many), "--until", "0.08",
+                 "--no-progress"]):
+        done = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
+        assert done.returncode == 0, " ".join(cmd) + "\n" + done.stdout[-2000:] + done.stderr[-2000:]
+    names = ["checkpoint.h5", "diagnostics.h5", "probes.h5"] + [f"snapshots/{p.name}"
+                                                                for p in (one / "snapshots").iterdir()]
+    assert len(names) >= 5
+    for name in names:
+        a, b = _h5_tree(one / name), _h5_tree(many / name)
+        assert a.keys() == b.keys(), name
+        for key in a:
+            if a[key].dtype.kind in "fiu":
+                assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"

@@ -258,10 +258,8 @@ def _main(argv: list[str]) -> int:
         print(case_list())
         return 0
     if args.resume is not None:
-        if _RANKS is not None:
-            print("error: --resume on several ranks is not supported yet: resume on one process (the checkpoint "
-                  "of a run on N ranks is the one-process checkpoint), docs/parallel.md", file=sys.stderr)
-            return 2
+        if _RANKS is not None and _RANKS.rank != 0:
+            return _follow_resume(args)
         return _main_resume(ap, args)
     if not args.name:
         ap.error("a case name is required (or --list)")
@@ -357,6 +355,32 @@ def _follow_run(args, sim: Simulation, run_dir: Path) -> int:
     return 0
 
 
+def _follow_resume(args) -> int:
+    """A rank other than 0 of a resumed run: once rank 0 has checked and cleaned the folder, the
+    same checkpoint restored here, then this rank's slab of the run."""
+    if not _RANKS.go(False):
+        return 2
+    run_dir = args.resume
+    ckpt = checkpoint.read_checkpoint(checkpoint.checkpoint_path(run_dir))
+    sim = Simulation(checkpoint.config_of(ckpt), threads=args.threads)
+    schedule = checkpoint.restore(sim, ckpt)
+    if args.checkpoint_every is not None:
+        sim.config = sim.config.with_overrides({"time.checkpoint_every": args.checkpoint_every})
+    until = float(ckpt["attrs"]["until"]) if args.until is None else args.until
+    output_every = schedule.output_every if args.output_every is None else args.output_every
+    sim.start_parallel(_RANKS.comm)
+    try:
+        sim.run(until=until, output_every=output_every, output_dir=run_dir, progress=False, handle_signals=True)
+        _ranks_finished()
+    except SimulationError:
+        _ranks_finished()
+        return 1
+    except checkpoint.RunInterrupted as exc:
+        _ranks_finished()
+        return checkpoint.exit_code(exc.signum)
+    return 0
+
+
 def _main_resume(ap: argparse.ArgumentParser, args) -> int:
     """--resume RUN_DIR: the stored case continues from its checkpoint; it cannot be changed."""
     changed = [flag for flag, given in (("--quick", args.quick), ("--preset", args.preset), ("--dim", args.dim),
@@ -408,6 +432,10 @@ def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) 
     output_every = schedule.output_every if args.output_every is None else args.output_every
     print(f"{cfg.name}: resuming {run_dir} at t = {sim.time:.6g} s, step {sim.step} "
           f"({sim.n_particles} particles) -> until t = {until:g} s")
+    if _RANKS is not None:
+        _RANKS.go(True)
+        info = sim.start_parallel(_RANKS.comm)   # (the checkpoint's list, as it stands: bitwise)
+        print(f"split over {info['ranks']} ranks (slabs along x), {info['owned']} particles on rank 0")
     return _run_and_report(cfg, sim, run_dir, args, until=until, output_every=output_every,
                            resume_hint=f"--resume {run_dir}")
 
