@@ -98,11 +98,12 @@ def ensemble_line(cfg: CaseConfig, t_end: float) -> str:
     from .studies.sweep import config_hash
     table = reference.model_ensembles()
     same = {"flow.realisation": 0}
+    hashes = {config_hash(cfg.with_overrides(same))}
     if cfg.flow.warm_start == warmstart.AUTO and warmstart.resolve(cfg.flow.warm_start, cfg.name, cfg.dim,
                                                                     cfg.geometry.dx) is not None:
-        same["flow.warm_start"] = warmstart.LIBRARY   # 'auto' that found the state is the library's run
-    row = table[(table.config_hash == config_hash(cfg.with_overrides(same)))
-                & (abs(table.until - t_end) < 0.01 * max(t_end, 1.0))]
+        # 'auto' that found the state is the library's run: a sweep may have recorded either spelling
+        hashes.add(config_hash(cfg.with_overrides({**same, "flow.warm_start": warmstart.LIBRARY})))
+    row = table[table.config_hash.isin(hashes) & (abs(table.until - t_end) < 0.01 * max(t_end, 1.0))]
     if row.empty:
         return ""
     r = row.iloc[0]
