@@ -154,3 +154,13 @@ def test_the_packaged_ensemble_table_is_one_the_runner_reads():
     table = reference.model_ensembles()
     assert {"case", "config_hash", "until", "members", "u_mean", "u_sd", "u_error_mean", "u_error_sd"} <= set(table)
     assert (table.members >= 2).all() and (table.u_sd >= 0).all()
+
+
+def test_the_packaged_ensemble_table_holds_the_main_jobs_configuration():
+    """README promises that the main job (condition 8, its defaults) prints its model ensemble:
+    the packaged data/model_ensembles.csv must hold that configuration (rerun
+    tools/conditions_ensembles.py --ensemble-table after changing a condition default)."""
+    from sphysics_rough import case
+    cfg = load_case("condition8")
+    line = case.ensemble_line(cfg, cfg.time.end_time)
+    assert "round-off members" in line and "of Table 3.1" in line
