@@ -4,7 +4,8 @@ module sph_api
   use sph_kinds, only: wp, errmsg_len, err_input
   use sph_particles, only: kind_fluid
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
-  use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates, solver_update_grid
+  use sph_solver, only: solver_t, solver_resize, solver_setup, solver_advance, solver_evaluate_rates, solver_update_grid, &
+                        solver_assign_probes
   use sph_roughness, only: roughness_set_profile
   use sph_neighbours, only: grid_restore_list, grid_cell_coords
   use sph_probes, only: probes_setup, probes_sample, probes_take, free_surface_divergence, probe_wave
@@ -84,7 +85,7 @@ contains
     integer, intent(in) :: comm
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
-    integer :: k, ic(3), depth
+    integer :: depth
     ierr = 0
     errmsg = ''
     if (s%ready /= 1) then
@@ -95,19 +96,15 @@ contains
       if (any(s%probes%kind(1:s%probes%n) == probe_wave)) depth = 2
     end if
     call parallel_start(s%par, comm, s%grid, s%particles, depth, ierr, errmsg)
-    if (ierr /= 0 .or. s%probes%active /= 1) return
     ! each probe is sampled by the rank whose slab holds it
-    do k = 1, s%probes%n
-      call grid_cell_coords(s%grid, s%probes%at(:, k), ic)
-      s%probes%here(k) = merge(1, 0, s%par%col_owner(ic(1)) == s%par%t%rank)
-    end do
+    if (ierr == 0) call solver_assign_probes(s)
   end subroutine api_parallel_start
 
   !> info = [built with MPI (0/1), decomposed (0/1), rank, ranks, particles advanced here,
-  !> halo copies here, rebuilds so far].
+  !> halo copies here, rebuilds so far, rebalances so far].
   subroutine api_parallel_info(s, info)
     type(solver_t), intent(in) :: s
-    integer, intent(inout) :: info(7)
+    integer, intent(inout) :: info(8)
     info(1) = merge(1, 0, transport_built_with_mpi)
     info(2) = merge(1, 0, s%par%active)
     info(3) = s%par%t%rank
@@ -119,6 +116,7 @@ contains
       info(6) = s%particles%n - info(5)
     end if
     info(7) = s%par%rebuilds
+    info(8) = s%par%rebalances
   end subroutine api_parallel_info
 
   !> Wall seconds of this rank in the messages since the start: reductions, particle messages

@@ -334,6 +334,7 @@ contains
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
     integer :: i, c, ic(max_dim), slot
+    logical :: sorted
 
     !$omp parallel do default(none) shared(g, p) private(i, ic)
     do i = 1, p%n
@@ -360,7 +361,16 @@ contains
       g%cell_start(c) = g%cell_start(c - 1)
     end do
     g%cell_start(1) = 1
-    call particles_permute(p, g%order)
+    ! already in cell order (a decomposed run's rebuild sorts before binning; a restored list):
+    ! nothing to move
+    sorted = .true.
+    do i = 1, p%n
+      if (g%order(i) /= i) then
+        sorted = .false.
+        exit
+      end if
+    end do
+    if (.not. sorted) call particles_permute(p, g%order)
     call mark_fluid_cells(g, p)
   end subroutine grid_bin
 

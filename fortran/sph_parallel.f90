@@ -21,7 +21,8 @@
 !> density filter. Migration happens at rebuilds only; particles never leave between them.
 module sph_parallel
   use sph_kinds, only: wp, max_dim, errmsg_len
-  use sph_transport, only: transport_t, transport_open, transport_max, transport_alltoallv, transport_built_with_mpi
+  use sph_transport, only: transport_t, transport_open, transport_max, transport_alltoallv, transport_built_with_mpi, &
+                           transport_sum_disjoint
   use sph_particles, only: particles_t, particles_alloc, particles_pack, particles_unpack, particles_record_size, &
                            kind_fluid
   use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2, &
@@ -34,8 +35,9 @@ module sph_parallel
   public :: refresh_all, refresh_vel_visc
 
   integer, parameter :: refresh_all = 0, refresh_vel_visc = 1
-  !> relative cost of a wall particle against a fluid one in the column balance (walls list fluid only)
-  real(wp), parameter :: wall_weight = 0.25_wp
+  !> relative cost of a wall particle against a fluid one in the first column balance (walls list
+  !> fluid only); later balances count list entries, plus particle_cost per particle
+  real(wp), parameter :: wall_weight = 0.25_wp, particle_cost = 8.0_wp
 
   type parallel_t
     logical :: active = .false.
@@ -50,6 +52,14 @@ module sph_parallel
     real(wp), allocatable :: vbuf_s(:, :), vbuf_r(:, :) !< and of the wall velocities
     integer :: rebuilds = 0
     integer :: depth = 1                 !< halo columns on either side
+    !> rebalance where the slabs' costs differ by more than this fraction (0: never)
+    real(wp) :: rebalance_tolerance = 0.03_wp
+    real(wp) :: imbalance = 0.0_wp       !< of the slabs' costs at the last rebuild (max / mean - 1)
+    real(wp) :: busy_last = 0.0_wp       !< the busy seconds at the last rebuild
+    integer :: rebalances = 0            !< column ranges changed so far
+    logical :: pending = .false.         !< new ranges planned for the next rebuild
+    logical :: columns_changed = .false. !< the last rebuild applied new ranges (probes follow)
+    integer, allocatable :: next_owner(:), next_lo(:), next_hi(:)
     real(wp) :: rebuild_seconds = 0.0_wp  !< wall time of the rebuilds (messages, packing, sorting; not the list)
   end type parallel_t
 
@@ -67,7 +77,7 @@ contains
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: ncol, nr, i, c, r, ic(max_dim), n_keep
-    real(wp) :: weight(0:g%nc(1) - 1), total, acc
+    real(wp) :: weight(0:g%nc(1) - 1)
     integer, allocatable :: keep(:)
     real(wp), allocatable :: ref(:, :)
     logical :: adopt
@@ -104,24 +114,9 @@ contains
       call grid_cell_coords(g, ref(:, i), ic)
       weight(ic(1)) = weight(ic(1)) + merge(1.0_wp, wall_weight, p%kind(i) == kind_fluid)
     end do
-    total = sum(weight)
     allocate(par%col_owner(0:ncol - 1), par%col_lo(nr), par%col_hi(nr))
-    r = 1
-    acc = 0.0_wp
-    par%col_lo(1) = 0
-    do c = 0, ncol - 1
-      ! close rank r's slab where its share is reached, leaving a column for each later rank
-      if (r < nr .and. c > par%col_lo(r)) then
-        if (acc >= total * real(r, wp) / real(nr, wp) .or. ncol - c == nr - r) then
-          par%col_hi(r) = c - 1
-          r = r + 1
-          par%col_lo(r) = c
-        end if
-      end if
-      par%col_owner(c) = r - 1
-      acc = acc + weight(c)
-    end do
-    par%col_hi(nr) = ncol - 1
+    allocate(par%next_owner(0:ncol - 1), par%next_lo(nr), par%next_hi(nr))
+    call assign_columns(weight, nr, par%col_owner, par%col_lo, par%col_hi)
     if (g%periodic(1) == 1 .and. nr > 1) then
       do r = 1, nr
         if (par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2 * par%depth) then
@@ -240,6 +235,149 @@ contains
     end do
   end function in_halo
 
+  !> Contiguous column ranges for nr ranks with about equal sums of weight (each rank at least
+  !> one column): rank r's slab closes before the column that would take its running sum past
+  !> r/nr of the total by more than half that column's weight.
+  pure subroutine assign_columns(weight, nr, owner, lo, hi)
+    real(wp), intent(in) :: weight(0:)
+    integer, intent(in) :: nr
+    integer, intent(out) :: owner(0:), lo(:), hi(:)
+    integer :: ncol, c, r
+    real(wp) :: total, acc
+    ncol = size(weight)
+    total = sum(weight)
+    r = 1
+    acc = 0.0_wp
+    lo(1) = 0
+    do c = 0, ncol - 1
+      if (r < nr .and. c > lo(r)) then
+        if (acc + 0.5_wp * weight(c) >= total * real(r, wp) / real(nr, wp) .or. ncol - c == nr - r) then
+          hi(r) = c - 1
+          r = r + 1
+          lo(r) = c
+        end if
+      end if
+      owner(c) = r - 1
+      acc = acc + weight(c)
+    end do
+    hi(nr) = ncol - 1
+  end subroutine assign_columns
+
+  !> After a rebuild: the cost of each column, over all ranks: the pair-loop seconds its rank spent
+  !> since the last rebuild (busy, measured), shared among the rank's columns by their list
+  !> entries (plus particle_cost per particle). Where the slabs' costs differ by more than
+  !> rebalance_tolerance, the ranges that minimise the largest slab cost (balance_columns) apply at
+  !> the next rebuild, whose migration moves the particles. Timings differ from run to run, and so
+  !> may the slabs; the answer does not: the one-process order does not depend on who owns what.
+  subroutine plan_rebalance(par, g, p, busy)
+    type(parallel_t), intent(inout) :: par
+    type(grid_t), intent(in) :: g
+    type(particles_t), intent(in) :: p
+    real(wp), intent(in) :: busy
+    real(wp) :: cost(0:g%nc(1) - 1), slab(par%t%nranks), new_slab(par%t%nranks), entries, spent
+    integer :: i, c, r, nr, owner(0:g%nc(1) - 1), lo(par%t%nranks), hi(par%t%nranks)
+    nr = par%t%nranks
+    spent = busy - par%busy_last
+    par%busy_last = busy
+    if (nr == 1 .or. par%rebalance_tolerance <= 0.0_wp) return
+    cost = 0.0_wp
+    do i = 1, p%n
+      if (p%ghost(i) /= 0) cycle
+      c = column_of(g, par%cell(i))
+      cost(c) = cost(c) + real(g%nnb(i) + g%nnb_m(i), wp) + particle_cost
+    end do
+    entries = sum(cost)
+    ! this rank's measured seconds, shared by list entries (before any timing: the entries)
+    if (spent > 0.0_wp .and. entries > 0.0_wp) cost = cost * (spent / entries)
+    call transport_sum_disjoint(par%t, cost)   ! (each column from its owner only)
+    do r = 1, nr
+      slab(r) = sum(cost(par%col_lo(r):par%col_hi(r)))
+    end do
+    if (sum(slab) <= 0.0_wp) return
+    par%imbalance = maxval(slab) / (sum(slab) / real(nr, wp)) - 1.0_wp
+    if (par%imbalance <= par%rebalance_tolerance) return
+    call balance_columns(cost, nr, owner, lo, hi)
+    do r = 1, nr
+      new_slab(r) = sum(cost(lo(r):hi(r)))
+      if (g%periodic(1) == 1 .and. hi(r) - lo(r) + 1 > g%nc(1) - 2 * par%depth) return
+    end do
+    ! worth a migration only where it takes the largest slab down by a tenth of the excess
+    if (maxval(new_slab) > maxval(slab) - 0.1_wp * (maxval(slab) - sum(slab) / real(nr, wp))) return
+    par%pending = .true.
+    par%next_owner = owner
+    par%next_lo = lo
+    par%next_hi = hi
+  end subroutine plan_rebalance
+
+  !> The contiguous ranges of columns, one or more per rank, with the smallest largest sum of
+  !> cost (bisection on that largest sum, each bound tested by a greedy fill).
+  subroutine balance_columns(cost, nr, owner, lo, hi)
+    real(wp), intent(in) :: cost(0:)
+    integer, intent(in) :: nr
+    integer, intent(out) :: owner(0:), lo(:), hi(:)
+    real(wp) :: low, high, mid
+    integer :: it
+    low = maxval(cost)
+    high = sum(cost)
+    do it = 1, 60
+      mid = 0.5_wp * (low + high)
+      if (fits(mid)) then
+        high = mid
+      else
+        low = mid
+      end if
+    end do
+    call fill(high)
+  contains
+    !> Ranks that a greedy fill up to bound needs (each closing early enough to leave a column per rank).
+    pure logical function fits(bound)
+      real(wp), intent(in) :: bound
+      integer :: c, r
+      real(wp) :: acc
+      r = 1
+      acc = 0.0_wp
+      do c = 0, size(cost) - 1
+        if (acc + cost(c) > bound .and. acc > 0.0_wp) then
+          r = r + 1
+          acc = 0.0_wp
+        end if
+        acc = acc + cost(c)
+      end do
+      fits = r <= nr
+    end function fits
+
+    subroutine fill(bound)
+      real(wp), intent(in) :: bound
+      integer :: c, r, ncol
+      real(wp) :: acc
+      ncol = size(cost)
+      r = 1
+      acc = 0.0_wp
+      lo(1) = 0
+      do c = 0, ncol - 1
+        if (r < nr .and. c > lo(r)) then
+          if ((acc + cost(c) > bound .and. acc > 0.0_wp) .or. ncol - c == nr - r) then
+            hi(r) = c - 1
+            r = r + 1
+            lo(r) = c
+            acc = 0.0_wp
+          end if
+        end if
+        owner(c) = r - 1
+        acc = acc + cost(c)
+      end do
+      hi(r) = ncol - 1
+      ! fewer ranks than nr filled (a very uneven cost): split the last ranges one column at a time
+      do while (r < nr)
+        r = r + 1
+        lo(r) = hi(r - 1)
+        hi(r) = hi(r - 1)
+        hi(r - 1) = hi(r - 1) - 1
+        owner(lo(r)) = r - 1
+      end do
+    end subroutine fill
+  end subroutine balance_columns
+
   !> Number of particles this rank advances.
   integer function parallel_owned_count(p) result(n)
     type(particles_t), intent(in) :: p
@@ -249,10 +387,12 @@ contains
   !> grid_update for a decomposed run: the rebuild decision over all ranks (the largest
   !> displacement of any particle), then either a rebuild with migration and a new halo, or a
   !> refresh of the halo copies.
-  subroutine parallel_grid_update(par, g, p)
+  !> busy: this rank's wall seconds in the pair loops so far (the balance's measure of cost).
+  subroutine parallel_grid_update(par, g, p, busy)
     type(parallel_t), intent(inout) :: par
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
+    real(wp), intent(in) :: busy
     real(wp) :: d2(1)
     if (g%list_valid) then
       d2(1) = grid_max_displacement2(g, p)
@@ -263,7 +403,7 @@ contains
         return
       end if
     end if
-    call rebuild(par, g, p)
+    call rebuild(par, g, p, busy)
   end subroutine parallel_grid_update
 
   !> Copies the owners' current values into the halo copies (what = refresh_all: the whole
@@ -303,10 +443,11 @@ contains
   end subroutine parallel_refresh
 
   !> Migration, the one-process order, a new halo, then the list (grid_update on sorted particles).
-  subroutine rebuild(par, g, p)
+  subroutine rebuild(par, g, p, busy)
     type(parallel_t), intent(inout) :: par
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
+    real(wp), intent(in) :: busy
     integer :: nr, me, rec, i, k, q, m, n_own, n_ghost, n_loc, col, ic(max_dim), pos_k
     integer :: scount(par%t%nranks), rcount(par%t%nranks), fill(par%t%nranks + 1)
     integer, allocatable :: dest(:), perm(:), final(:), send_of(:), new_cell(:)
@@ -321,6 +462,14 @@ contains
     rec = particles_record_size(p%dim)
     par%rebuilds = par%rebuilds + 1
     t0 = wall_seconds()
+    par%columns_changed = par%pending
+    if (par%pending) then
+      par%col_owner = par%next_owner
+      par%col_lo = par%next_lo
+      par%col_hi = par%next_hi
+      par%pending = .false.
+      par%rebalances = par%rebalances + 1
+    end if
 
     ! 1. every owned particle to the owner of its new cell, with its previous cell
     allocate(dest(p%n))
@@ -437,6 +586,7 @@ contains
     call grid_resize(g, n_loc)
     g%list_valid = .false.
     call grid_update(g, p)
+    call plan_rebalance(par, g, p, busy)
   end subroutine rebuild
 
   !> The global cell (1-based) of position x.

@@ -6,7 +6,7 @@ module sph_solver
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
-  use sph_neighbours, only: grid_t, grid_init, grid_update
+  use sph_neighbours, only: grid_t, grid_init, grid_update, grid_cell_coords
   use sph_forces, only: pair_params_t, forces_compute, pair_kind_of
   use sph_density_filter, only: shepard_filter
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity, boundary_side_wall_slip
@@ -29,7 +29,7 @@ module sph_solver
   implicit none
   private
   public :: solver_t, solver_resize, solver_setup, solver_step, solver_advance, solver_check
-  public :: solver_evaluate_rates, solver_update_grid
+  public :: solver_evaluate_rates, solver_update_grid, solver_assign_probes
 
   !> steps between two density relaxations (sph_density_relaxation)
   integer, parameter :: relax_interval = 10
@@ -253,11 +253,26 @@ contains
   subroutine solver_update_grid(s)
     type(solver_t), intent(inout) :: s
     if (s%par%active) then
-      call parallel_grid_update(s%par, s%grid, s%particles)
+      call parallel_grid_update(s%par, s%grid, s%particles, s%phase_seconds(phase_pair_forces))
+      if (s%par%columns_changed) then
+        call solver_assign_probes(s)
+        s%par%columns_changed = .false.
+      end if
     else
       call grid_update(s%grid, s%particles)
     end if
   end subroutine solver_update_grid
+
+  !> Each probe to the rank whose slab holds it (a decomposed run; after a rebalance again).
+  subroutine solver_assign_probes(s)
+    type(solver_t), intent(inout) :: s
+    integer :: k, ic(max_dim)
+    if (s%probes%active /= 1 .or. .not. s%par%active) return
+    do k = 1, s%probes%n
+      call grid_cell_coords(s%grid, s%probes%at(:, k), ic)
+      s%probes%here(k) = merge(1, 0, s%par%col_owner(ic(1)) == s%par%t%rank)
+    end do
+  end subroutine solver_assign_probes
 
   !> The largest eddy viscosity of the particles this process advances, over all ranks.
   real(wp) function largest_eddy_viscosity(s) result(nu_max)

@@ -78,7 +78,7 @@ def main(argv=None) -> int:
         np.savez(args.out, **state, time=sim.time, step=sim.step,
                  diagnostics=np.array([diag[k] for k in sorted(diag)]),
                  **{key: np.array([i.get(key, 0) for i in infos])
-                    for key in ("owned", "halo", "rebuilds", "owned_fluid", "missing")})
+                    for key in ("owned", "halo", "rebuilds", "rebalances", "owned_fluid", "missing")})
     return 0
 
 

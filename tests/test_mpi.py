@@ -83,11 +83,22 @@ def test_periodic_channel_bitwise_on_ranks(tmp_path, ranks):
 
 
 def test_dam_break_with_a_slab_without_fluid(tmp_path):
-    """The closed tank on 5 ranks: the last slab holds walls only."""
+    """The closed tank on 7 ranks: the last slab (the dry end of the tank) holds walls only."""
     one = run("dambreak", 200, tmp_path / "one.npz")
-    many = run("dambreak", 200, tmp_path / "many.npz", 5)
+    many = run("dambreak", 200, tmp_path / "many.npz", 7)
     assert_bitwise(one, many)
     assert many["owned_fluid"].min() == 0
+
+
+def test_rebalanced_slabs_keep_the_answer(tmp_path):
+    """The dam break on 4 ranks for 600 steps: the water moves, the slabs' costs drift apart and
+    the slab boundaries move (measured pair-loop time per column); the answer stays bitwise and
+    every neighbour within 2h is held where it is needed."""
+    one = run("dambreak", 600, tmp_path / "one.npz")
+    many = run("dambreak", 600, tmp_path / "many.npz", 4, "--halo-check")
+    assert_bitwise(one, many)
+    assert many["rebalances"].min() >= 1
+    assert np.all(many["missing"] == 0)
 
 
 def test_condition8_bitwise_on_two_ranks(tmp_path):

@@ -57,7 +57,8 @@ def child(args) -> int:
         out = {"particles": int(sim.n_particles), "steps": args.steps, "wall": max(r["wall"] for r in rows),
                "phases": rows[0]["phases"],
                "messages": {k: max(r["messages"][k] for r in rows) for k in rows[0]["messages"]},
-               "owned": [r["owned"] for r in rows], "halo": [r["halo"] for r in rows]}
+               "owned": [r["owned"] for r in rows], "halo": [r["halo"] for r in rows],
+               "pair_forces_by_rank": [r["phases"].get("pair_forces", 0.0) for r in rows]}
         print("BENCH " + json.dumps(out))
     del np
     return 0
@@ -107,11 +108,13 @@ def main() -> int:
                      "halo_per_rank": sum(r["halo"]) / max(1, len(r["halo"])),
                      "owned_per_rank": sum(r["owned"]) / max(1, len(r["owned"])),
                      **{f"phase_{k}": v / r["wall"] for k, v in r["phases"].items()}})
-        print(f"{config}: {rows[-1]['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s", flush=True)
+        rows[-1]["pair_imbalance"] = max(r["pair_forces_by_rank"]) / (sum(r["pair_forces_by_rank"]) / ranks) - 1
+        print(f"{config}: {rows[-1]['particle_steps_per_s'] / 1e6:.3f} M particle-steps/s; pair-force seconds by rank "
+              f"{[round(v, 2) for v in r['pair_forces_by_rank']]}", flush=True)
     table = pd.DataFrame(rows)
     table["speedup"] = table.particle_steps_per_s / table.particle_steps_per_s.iloc[0]
     cols = ["config", "particles", "particle_steps_per_s", "speedup", "ms_per_step", "reductions_frac",
-            "particle_messages_frac", "rebuild_packing_frac", "owned_per_rank", "halo_per_rank"]
+            "particle_messages_frac", "rebuild_packing_frac", "pair_imbalance", "owned_per_rank", "halo_per_rank"]
     with pd.option_context("display.width", 200, "display.float_format", "{:.4g}".format):
         print(table[cols].to_string(index=False))
     if args.csv:

@@ -97,10 +97,10 @@ class CoreSolver:
 
     def parallel_info(self) -> dict[str, int]:
         """built_with_mpi, decomposed, rank, ranks, owned (particles advanced here), halo
-        (copies of other ranks' particles here), rebuilds."""
-        info = np.zeros(7, dtype=np.int32)
+        (copies of other ranks' particles here), rebuilds, rebalances (slab boundaries moved)."""
+        info = np.zeros(8, dtype=np.int32)
         _api().api_parallel_info(self._s, info)
-        keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds")
+        keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds", "rebalances")
         return dict(zip(keys, (int(v) for v in info)))
 
     def parallel_seconds(self) -> dict[str, float]:
