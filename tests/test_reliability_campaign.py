@@ -657,22 +657,16 @@ def _inject(worker: Worker, item: dict, root: Path, refs: dict) -> dict:
     code, err = first["exit"], first["stderr"]
     lines = [line for line in err.strip().splitlines() if line.strip()]
     problems = []
-    # the one open class (docs/reliability.md): Ctrl-C while the command line builds the case or
-    # after the run, in python/sphysics_rough/case.py, outside Simulation.run, whose signal handling
-    # starts with the run's first file: Python's KeyboardInterrupt (exit -2), nothing written then
-    outside = (item["kind"] in ("time", "point") and item["signal"] == "SIGINT" and code == -signal.SIGINT
-               and "KeyboardInterrupt" in err and not re.search(r'simulation\.py", line \d+, in _?run\b', err))
-    # the second open class: a write failure in the ParaView export that the command line makes
-    # after a finished run (case.py): exit 1, but as "internal error: OSError" in two lines
-    said = (logs / f"{item['index']:03d}-run.out").read_text(errors="replace")
-    export_failed = (item["kind"] in ("fsize", "fills") and code == 1 and "done: t =" in said
-                     and err.startswith("internal error: OSError") and "Traceback" not in err)
-    if ("Traceback" in err or "internal error" in err) and not (outside or export_failed):
+    # Ctrl-C while the command line builds the case or exports after the run (case.py, outside
+    # Simulation.run, whose signal handling starts with the run's first file): exit 130, one line
+    outside = (item["kind"] in ("time", "point") and item["signal"] == "SIGINT" and code == 128 + signal.SIGINT
+               and "interrupted outside the run" in err)
+    if "Traceback" in err or "internal error" in err:
         problems.append(f"a traceback or internal error: {err[-1500:]}")
     if outside:
-        outcome = "SIGINT outside the run (case set-up or export): KeyboardInterrupt"
-    elif export_failed:
-        outcome = "write failure in the export after the run: exit 1, 'internal error' (2 lines)"
+        outcome = "SIGINT outside the run (case set-up or export): exit 130, one line"
+        if len(lines) != 1:
+            problems.append(f"an interruption outside the run must be one line: {err[-1500:]!r}")
     elif item["kind"] in ("fsize", "fills"):
         if code == 1:
             outcome = "write failure: exit 1, one line"

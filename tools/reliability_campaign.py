@@ -101,13 +101,8 @@ def section(records: list[dict], code: int, clock: dict, seed: int) -> str:
             lines.append(f"- {run} ({ref['wall_s']:.2f} s, largest file {ref['largest_file'] / 1024:.0f} KiB): {points}")
         lines.append("")
     lines += ["### Open (outside this campaign's files)", "",
-              "- Ctrl-C while the command line builds the case (before the run's first file) or during the ParaView",
-              "  export after a finished run: Python's KeyboardInterrupt traceback (exit -2). Nothing is written then",
-              "  (or the run is complete); the run's own signal handling starts with its first file. The handler",
-              "  belongs in `python/sphysics_rough/case.py` (`main`), which another developer is changing.",
-              "- A full disk during that export after a finished run: exit 1, but as `internal error: OSError ...` in",
-              "  two lines (the export's files are complete or absent, the run complete; no segfault any more).",
-              "  The same `main` would print it as one line.",
+              "- (closed 2026-12-22: Ctrl-C while the command line builds the case or exports after the run is now",
+              "  one line, exit 130; a full disk in that export one line, exit 1)",
               "- A kill after the run's last checkpoint leaves that write's temporary file (`.*.tmp`): `--resume`",
               "  finds the run complete and touches nothing, by design; the outputs are complete and equal.",
               "", END]

@@ -220,7 +220,13 @@ def main(argv: list[str] | None = None) -> int:
         return status
     try:
         return _main([a for a in argv if a != "--debug"])
-    except Exception as exc:   # (SystemExit and KeyboardInterrupt pass)
+    except KeyboardInterrupt:
+        # Ctrl-C outside the run (while the case is built, or during the export after it): the run's
+        # own handling (a checkpoint at a step boundary) starts with its first file
+        print("interrupted outside the run (Ctrl-C while the case was built or its outputs exported): no run "
+              "file was being written", file=sys.stderr)
+        return 128 + 2
+    except Exception as exc:   # (SystemExit passes)
         if debug:
             raise
         print(f"internal error: {type(exc).__name__}: {exc}\n(this is a bug, not your input: please report it "
@@ -485,7 +491,12 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
     print("results: " + str(run_dir / "diagnostics.h5") + ", " + str(run_dir / "snapshots"))
     print("figures: " + ", ".join(str(p) for p in figures if p.suffix == ".png"))
     if len(snaps):
-        print(f"ParaView/VisIt: {export.write_xdmf(run_dir)} (XDMF reader)")
+        try:
+            print(f"ParaView/VisIt: {export.write_xdmf(run_dir)} (XDMF reader)")
+        except OSError as exc:   # (its files are complete or absent: written atomically)
+            print(f"run finished, but cannot write its outputs to {run_dir}: the ParaView export failed "
+                  f"({exc.strerror or exc}); the run's other files are complete", file=sys.stderr)
+            return 1
     return status
 
 
