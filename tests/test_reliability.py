@@ -970,3 +970,34 @@ def test_cli_internal_error_is_one_line_unless_debug(tmp_path, capsys, monkeypat
     assert got == 1 and "internal error: RuntimeError: boom" in text and "--debug" in text
     with pytest.raises(RuntimeError, match="boom"):
         case_main([*argv, "--out", str(tmp_path / "b"), "--debug"])
+
+
+def test_ctrl_c_outside_the_run_is_one_line_and_exit_130(monkeypatch, capsys):
+    """Ctrl-C while the command line builds the case or exports after the run (outside
+    Simulation.run and its checkpointing signal handling): one line, exit 130, no traceback."""
+    from sphysics_rough import case
+
+    def interrupted(argv):
+        raise KeyboardInterrupt
+    monkeypatch.setattr(case, "_main", interrupted)
+    assert case.main(["condition8"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip().count("\n") == 0 and "interrupted outside the run" in err
+
+
+def test_a_full_disk_in_the_export_after_the_run_is_one_line(monkeypatch, tmp_path, capsys):
+    """The ParaView export that follows a finished run fails (ENOSPC): exit 1, one line naming the
+    folder, the run's files complete."""
+    import errno
+    from sphysics_rough import case
+    from sphysics_rough.core import export
+
+    def full(run_dir, *args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(run_dir / "particles.xdmf"))
+    monkeypatch.setattr(export, "write_xdmf", full)
+    out = tmp_path / "run"
+    code = case.main(["still_water", "--quick", "--until", "0.002", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert err.strip().count("\n") == 0 and "cannot write its outputs" in err and "No space left" in err
+    assert (out / "checkpoint.h5").is_file() and (out / "diagnostics.h5").is_file()
