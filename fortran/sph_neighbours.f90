@@ -273,25 +273,12 @@ contains
     !$omp end parallel do
   end function grid_max_displacement2
 
-  !> Largest squared displacement (minimum image on periodic axes) since the last build.
+  !> Largest squared displacement (minimum image on periodic axes) since the last build (one
+  !> process: no halo copies, every particle counts).
   real(wp) function max_displacement2(g, p) result(dmax2)
     type(grid_t), intent(in) :: g
     type(particles_t), intent(in) :: p
-    integer :: i, d
-    real(wp) :: dx, d2
-    dmax2 = 0.0_wp
-    !$omp parallel do default(none) shared(g, p) private(i, d, dx, d2) reduction(max: dmax2)
-    do i = 1, p%n
-      d2 = 0.0_wp
-      do d = 1, p%dim
-        dx = p%pos(d, i) - g%pos_build(d, i)
-        ! a particle wrapped across a periodic seam has moved by dx - period
-        if (g%periodic(d) == 1) dx = dx - g%period(d) * anint(dx * g%inv_period(d))
-        d2 = d2 + dx * dx
-      end do
-      dmax2 = max(dmax2, d2)
-    end do
-    !$omp end parallel do
+    dmax2 = grid_max_displacement2(g, p)
   end function max_displacement2
 
   !> Fills nnb/nbr from the cell sweep (grid_bin must have run); grows nbr on overflow.

@@ -140,6 +140,18 @@ def _h5_tree(path: Path) -> dict:
     return out
 
 
+def assert_same_files(one: Path, many: Path, names: list[str]) -> None:
+    """The named files and every snapshot: the same datasets, numbers bitwise (NaN where NaN)."""
+    names = names + [f"snapshots/{p.name}" for p in (one / "snapshots").iterdir()]
+    assert len(names) >= 5
+    for name in names:
+        a, b = _h5_tree(one / name), _h5_tree(many / name)
+        assert a.keys() == b.keys(), name
+        for key in a:
+            if a[key].dtype.kind in "fiu":
+                assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
+
+
 def test_run_folder_is_the_one_process_folder(tmp_path):
     """Simulation.run on 3 ranks writes the files of the run on one process: snapshots,
     diagnostics and the checkpoint (rank 0 gathers, in the one-process order), every dataset
@@ -170,14 +182,7 @@ def test_case_runner_on_two_ranks_writes_the_one_process_folder(tmp_path):
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     assert done.stdout.count("done: t =") == 1          # rank 0 speaks for the run
     assert "split over 2 ranks" in done.stdout
-    names = ["checkpoint.h5", "diagnostics.h5", "probes.h5"] + [f"snapshots/{p.name}"
-                                                                for p in (one / "snapshots").iterdir()]
-    for name in names:
-        a, b = _h5_tree(one / name), _h5_tree(many / name)
-        assert a.keys() == b.keys(), name
-        for key in a:
-            if a[key].dtype.kind in "fiu":
-                assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
+    assert_same_files(one, many, ["checkpoint.h5", "diagnostics.h5", "probes.h5"])
 
 
 def test_checkpoint_of_two_ranks_resumes_on_three_as_on_one_process(tmp_path):
@@ -193,12 +198,4 @@ def test_checkpoint_of_two_ranks_resumes_on_three_as_on_one_process(tmp_path):
                  "--no-progress"]):
         done = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, " ".join(cmd) + "\n" + done.stdout[-2000:] + done.stderr[-2000:]
-    names = ["checkpoint.h5", "diagnostics.h5", "probes.h5"] + [f"snapshots/{p.name}"
-                                                                for p in (one / "snapshots").iterdir()]
-    assert len(names) >= 5
-    for name in names:
-        a, b = _h5_tree(one / name), _h5_tree(many / name)
-        assert a.keys() == b.keys(), name
-        for key in a:
-            if a[key].dtype.kind in "fiu":
-                assert np.array_equal(a[key], b[key], equal_nan=a[key].dtype.kind == "f"), f"{name}:{key}"
+    assert_same_files(one, many, ["checkpoint.h5", "diagnostics.h5", "probes.h5"])

@@ -347,10 +347,14 @@ def _follow_run(args, sim: Simulation, run_dir: Path) -> int:
     """A rank other than 0: waits for rank 0's checks, then runs its slab (rank 0 writes the files)."""
     if not _RANKS.go(False):
         return 2
+    return _follow(sim, run_dir, args.until, args.output_every)
+
+
+def _follow(sim: Simulation, run_dir: Path, until, output_every) -> int:
+    """This rank's share of the run rank 0 leads (it writes the files)."""
     sim.start_parallel(_RANKS.comm)
     try:
-        sim.run(until=args.until, output_every=args.output_every, output_dir=run_dir, progress=False,
-                handle_signals=True)
+        sim.run(until=until, output_every=output_every, output_dir=run_dir, progress=False, handle_signals=True)
         _ranks_finished()
     except SimulationError:
         _ranks_finished()
@@ -375,17 +379,7 @@ def _follow_resume(args) -> int:
         sim.config = sim.config.with_overrides({"time.checkpoint_every": args.checkpoint_every})
     until = float(ckpt["attrs"]["until"]) if args.until is None else args.until
     output_every = schedule.output_every if args.output_every is None else args.output_every
-    sim.start_parallel(_RANKS.comm)
-    try:
-        sim.run(until=until, output_every=output_every, output_dir=run_dir, progress=False, handle_signals=True)
-        _ranks_finished()
-    except SimulationError:
-        _ranks_finished()
-        return 1
-    except checkpoint.RunInterrupted as exc:
-        _ranks_finished()
-        return checkpoint.exit_code(exc.signum)
-    return 0
+    return _follow(sim, run_dir, until, output_every)
 
 
 def _main_resume(ap: argparse.ArgumentParser, args) -> int:
