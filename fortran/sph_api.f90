@@ -80,9 +80,10 @@ contains
   !> Splits the run over the ranks of the MPI communicator with Fortran handle `comm` (mpi4py:
   !> comm.py2f()), after api_setup, every rank holding the same particles (sph_parallel). The
   !> particle arrays are re-allocated at every rebuild: views taken before a call are stale after it.
-  subroutine api_parallel_start(s, comm, ierr, errmsg)
+  subroutine api_parallel_start(s, comm, slabs_x, ierr, errmsg)
     type(solver_t), intent(inout) :: s
     integer, intent(in) :: comm
+    integer, intent(in) :: slabs_x   !< ranks along x (0: chosen; the rest split y, in 3D)
     integer, intent(out) :: ierr
     character(len=512), intent(out) :: errmsg
     integer :: depth
@@ -95,16 +96,16 @@ contains
     if (s%probes%active == 1) then
       if (any(s%probes%kind(1:s%probes%n) == probe_wave)) depth = 2
     end if
-    call parallel_start(s%par, comm, s%grid, s%particles, depth, ierr, errmsg)
+    call parallel_start(s%par, comm, s%grid, s%particles, depth, slabs_x, ierr, errmsg)
     ! each probe is sampled by the rank whose slab holds it
     if (ierr == 0) call solver_assign_probes(s)
   end subroutine api_parallel_start
 
   !> info = [built with MPI (0/1), decomposed (0/1), rank, ranks, particles advanced here,
-  !> halo copies here, rebuilds so far, rebalances so far].
+  !> halo copies here, rebuilds so far, rebalances so far, ranks along x, ranks along y].
   subroutine api_parallel_info(s, info)
     type(solver_t), intent(in) :: s
-    integer, intent(inout) :: info(8)
+    integer, intent(inout) :: info(10)
     info(1) = merge(1, 0, transport_built_with_mpi)
     info(2) = merge(1, 0, s%par%active)
     info(3) = s%par%t%rank
@@ -117,6 +118,8 @@ contains
     end if
     info(7) = s%par%rebuilds
     info(8) = s%par%rebalances
+    info(9) = s%par%px
+    info(10) = s%par%py
   end subroutine api_parallel_info
 
   !> Wall seconds of this rank in the messages since the start: reductions, particle messages

@@ -31,7 +31,7 @@ module sph_parallel
   use, intrinsic :: iso_fortran_env, only: int64
   implicit none
   private
-  public :: parallel_t, parallel_start, parallel_grid_update, parallel_refresh, parallel_owned_count
+  public :: parallel_t, parallel_start, parallel_grid_update, parallel_refresh, parallel_owned_count, parallel_owner_of
   public :: refresh_all, refresh_vel_visc
 
   integer, parameter :: refresh_all = 0, refresh_vel_visc = 1
@@ -42,8 +42,12 @@ module sph_parallel
   type parallel_t
     logical :: active = .false.
     type(transport_t) :: t
-    integer, allocatable :: col_owner(:)   !< (0:nc(1)-1) rank owning each cell column
-    integer, allocatable :: col_lo(:), col_hi(:)  !< (nranks) first and last column of each rank
+    !> the ranks as a grid px x py (x fastest: rank = rx + px ry); y is split in 3D only, x first
+    integer :: px = 1, py = 1
+    integer, allocatable :: col_owner(:)   !< (0:nc(1)-1) the x coordinate rx of the ranks owning each cell column
+    integer, allocatable :: col_lo(:), col_hi(:)  !< (px) first and last column of each rx
+    integer, allocatable :: row_owner(:)   !< (0:nc(2)-1) the y coordinate ry owning each lateral cell row (3D)
+    integer, allocatable :: row_lo(:), row_hi(:)  !< (py) first and last row of each ry
     integer, allocatable :: cell(:)        !< (n) cell of each local particle at the last rebuild (0 before)
     !> halo refresh: to rank q - 1 go send_idx(send_ptr(q) + 1 : send_ptr(q + 1)); from it arrive the
     !> copies at recv_idx(recv_ptr(q) + 1 : recv_ptr(q + 1)), in that order
@@ -69,15 +73,16 @@ contains
   !> solver_setup. Every rank must hold the same full particle set; each keeps its own share.
   !> halo_depth: columns of halo on either side (1: the pair loops; 2: wave probes, whose column
   !> search reads the neighbours of particles up to h from the probe).
-  subroutine parallel_start(par, handle, g, p, halo_depth, ierr, errmsg)
+  !> slabs_x: the ranks along x (0: chosen, slabs along x first; else it must divide the ranks).
+  subroutine parallel_start(par, handle, g, p, halo_depth, slabs_x, ierr, errmsg)
     type(parallel_t), intent(inout) :: par
-    integer, intent(in) :: handle, halo_depth
+    integer, intent(in) :: handle, halo_depth, slabs_x
     type(grid_t), intent(inout) :: g
     type(particles_t), intent(inout) :: p
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
-    integer :: ncol, nr, i, c, r, ic(max_dim), n_keep
-    real(wp) :: weight(0:g%nc(1) - 1)
+    integer :: ncol, nr, i, r, ic(max_dim), n_keep
+    real(wp) :: weight(0:g%nc(1) - 1), row_weight(0:g%nc(2) - 1)
     integer, allocatable :: keep(:)
     real(wp), allocatable :: ref(:, :)
     logical :: adopt
@@ -96,11 +101,11 @@ contains
     ncol = g%nc(1)
     nr = par%t%nranks
     par%depth = halo_depth
-    if (nr > ncol .or. (g%periodic(1) == 1 .and. nr > 1 .and. ncol - (ncol / nr + 1) < 2 * par%depth)) then
-      ierr = 1
-      write (errmsg, '(a,i0,a,i0,a,i0,a)') 'too many ranks: the domain has ', ncol, ' neighbour-cell columns along x for ', &
-        nr, ' ranks (each rank needs one column, and on a periodic axis ', 2 * par%depth, &
-        ' more outside its own): use fewer ranks'
+    call choose_grid(par, g, nr, slabs_x, ierr)
+    if (ierr /= 0) then
+      write (errmsg, '(a,i0,a,i0,a,i0,a,i0,a)') 'too many ranks: the domain has ', ncol, ' x ', g%nc(2), &
+        ' neighbour cells across x and y for ', nr, ' ranks (each rank needs one cell along each split axis, and on '// &
+        'a periodic axis ', 2 * par%depth, ' more outside its own; y splits in 3D only): use fewer ranks'
       return
     end if
     ! a valid list (a run restored from its checkpoint): the decomposition adopts it as it stands,
@@ -108,25 +113,36 @@ contains
     adopt = g%list_valid
     ref = p%pos(:, 1:p%n)
     if (adopt) ref = g%pos_build(:, 1:p%n)
-    ! balance the columns by particle count (all ranks hold the same particles, so they agree)
+    ! balance the columns, and the lateral rows, by particle count (all ranks hold the same
+    ! particles, so they agree)
     weight = 0.0_wp
+    row_weight = 0.0_wp
     do i = 1, p%n
       call grid_cell_coords(g, ref(:, i), ic)
       weight(ic(1)) = weight(ic(1)) + merge(1.0_wp, wall_weight, p%kind(i) == kind_fluid)
+      row_weight(ic(2)) = row_weight(ic(2)) + merge(1.0_wp, wall_weight, p%kind(i) == kind_fluid)
     end do
-    allocate(par%col_owner(0:ncol - 1), par%col_lo(nr), par%col_hi(nr))
-    allocate(par%next_owner(0:ncol - 1), par%next_lo(nr), par%next_hi(nr))
-    call assign_columns(weight, nr, par%col_owner, par%col_lo, par%col_hi)
-    if (g%periodic(1) == 1 .and. nr > 1) then
-      do r = 1, nr
-        if (par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2 * par%depth) then
-          ierr = 1
-          write (errmsg, '(a,i0,a,i0,a)') 'the particles are too unevenly spread along x for ', nr, &
-            ' ranks (one slab takes all but ', ncol - (par%col_hi(r) - par%col_lo(r) + 1), ' columns): use fewer ranks'
-          return
-        end if
-      end do
-    end if
+    allocate(par%col_owner(0:ncol - 1), par%col_lo(par%px), par%col_hi(par%px))
+    allocate(par%next_owner(0:ncol - 1), par%next_lo(par%px), par%next_hi(par%px))
+    allocate(par%row_owner(0:g%nc(2) - 1), par%row_lo(par%py), par%row_hi(par%py))
+    call assign_columns(weight, par%px, par%col_owner, par%col_lo, par%col_hi)
+    call assign_columns(row_weight, par%py, par%row_owner, par%row_lo, par%row_hi)
+    do r = 1, par%px
+      if (g%periodic(1) == 1 .and. par%px > 1 .and. par%col_hi(r) - par%col_lo(r) + 1 > ncol - 2 * par%depth) then
+        ierr = 1
+        write (errmsg, '(a,i0,a,i0,a)') 'the particles are too unevenly spread along x for ', par%px, &
+          ' slabs (one takes all but ', ncol - (par%col_hi(r) - par%col_lo(r) + 1), ' columns): use fewer ranks'
+        return
+      end if
+    end do
+    do r = 1, par%py
+      if (g%periodic(2) == 1 .and. par%py > 1 .and. par%row_hi(r) - par%row_lo(r) + 1 > g%nc(2) - 2 * par%depth) then
+        ierr = 1
+        write (errmsg, '(a,i0,a)') 'the particles are too unevenly spread along y for ', par%py, &
+          ' lateral slabs: use fewer ranks'
+        return
+      end if
+    end do
     par%active = .true.
     if (adopt) then
       call adopt_list(par, g, p, ref, ierr, errmsg)
@@ -136,8 +152,7 @@ contains
     allocate(keep(p%n))
     n_keep = 0
     do i = 1, p%n
-      call grid_cell_coords(g, p%pos(:, i), ic)
-      if (par%col_owner(ic(1)) == par%t%rank) then
+      if (rank_of_cell(par, g, cell_index(g, p%pos(:, i))) == par%t%rank) then
         n_keep = n_keep + 1
         keep(n_keep) = i
       end if
@@ -163,7 +178,7 @@ contains
     real(wp), intent(in) :: ref(:, :)
     integer, intent(out) :: ierr
     character(len=errmsg_len), intent(out) :: errmsg
-    integer :: i, k, q, nr, me, col, owner, n_keep, ic(max_dim), m, n_ghost
+    integer :: i, k, q, nr, me, c, owner, n_keep, m, n_ghost
     integer, allocatable :: keep(:), cell(:), owner_of(:), sends(:, :)
     logical, allocatable :: ghost(:)
     real(wp), allocatable :: ref_kept(:, :)
@@ -172,13 +187,12 @@ contains
     allocate(keep(p%n), cell(p%n), owner_of(p%n), ghost(p%n))
     n_keep = 0
     do i = 1, p%n
-      call grid_cell_coords(g, ref(:, i), ic)
-      col = ic(1)
-      owner = par%col_owner(col)
-      if (owner /= me .and. .not. in_halo(par, g, col, me)) cycle
+      c = cell_index(g, ref(:, i))
+      owner = rank_of_cell(par, g, c)
+      if (owner /= me .and. .not. in_halo(par, g, c, me)) cycle
       n_keep = n_keep + 1
       keep(n_keep) = i
-      cell(n_keep) = 1 + ic(1) + g%nc(1) * (ic(2) + g%nc(2) * ic(3))
+      cell(n_keep) = c
       owner_of(n_keep) = owner
       ghost(n_keep) = owner /= me
     end do
@@ -197,8 +211,7 @@ contains
     n_ghost = 0
     do q = 1, nr
       do k = 1, p%n
-        col = column_of(g, par%cell(k))
-        if (p%ghost(k) == 0 .and. q - 1 /= me .and. in_halo(par, g, col, q - 1)) then
+        if (p%ghost(k) == 0 .and. q - 1 /= me .and. in_halo(par, g, par%cell(k), q - 1)) then
           m = m + 1
           sends(m, 1) = k
         end if
@@ -222,18 +235,74 @@ contains
     call grid_restore_list(g, p, ref_kept, ierr, errmsg)
   end subroutine adopt_list
 
-  !> True where column col lies in the halo of rank r (within depth columns of its slab, not its own).
-  logical function in_halo(par, g, col, r) result(yes)
+  !> True where cell c lies in the halo of rank r: not its own, and along each split axis within
+  !> depth cells of its range (wrapped on a periodic axis).
+  logical function in_halo(par, g, c, r) result(yes)
     type(parallel_t), intent(in) :: par
     type(grid_t), intent(in) :: g
-    integer, intent(in) :: col, r
-    integer :: k
+    integer, intent(in) :: c, r
+    integer :: ix, iy
     yes = .false.
-    if (par%col_owner(col) == r) return
-    do k = 1, par%depth
-      yes = yes .or. col == neighbour_col(g, par%col_lo(r + 1) - k) .or. col == neighbour_col(g, par%col_hi(r + 1) + k)
-    end do
+    if (rank_of_cell(par, g, c) == r) return
+    ix = modulo(c - 1, g%nc(1))
+    iy = modulo((c - 1) / g%nc(1), g%nc(2))
+    yes = near_range(ix, par%col_lo(modulo(r, par%px) + 1), par%col_hi(modulo(r, par%px) + 1), par%px, 1) .and. &
+          near_range(iy, par%row_lo(r / par%px + 1), par%row_hi(r / par%px + 1), par%py, 2)
+  contains
+    !> index k within depth of [lo, hi] along axis a (every index where the axis is not split)
+    logical function near_range(k, lo, hi, parts, a) result(near)
+      integer, intent(in) :: k, lo, hi, parts, a
+      integer :: d
+      near = parts == 1 .or. (k >= lo .and. k <= hi)
+      do d = 1, par%depth
+        near = near .or. k == neighbour_index(g, lo - d, a) .or. k == neighbour_index(g, hi + d, a)
+      end do
+    end function near_range
   end function in_halo
+
+  !> The rank owning cell c (1-based global index).
+  pure integer function rank_of_cell(par, g, c) result(r)
+    type(parallel_t), intent(in) :: par
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: c
+    r = par%col_owner(modulo(c - 1, g%nc(1))) + par%px * par%row_owner(modulo((c - 1) / g%nc(1), g%nc(2)))
+  end function rank_of_cell
+
+  !> The rank whose block holds position x (a probe).
+  integer function parallel_owner_of(par, g, x) result(r)
+    type(parallel_t), intent(in) :: par
+    type(grid_t), intent(in) :: g
+    real(wp), intent(in) :: x(:)
+    r = rank_of_cell(par, g, cell_index(g, x))
+  end function parallel_owner_of
+
+  !> The ranks as px x py: slabs along x while each keeps enough columns (one, and on a periodic
+  !> axis 2 depth more outside its own), then y (3D: the lateral axis) for the rest. ierr = 1
+  !> where no such grid exists.
+  subroutine choose_grid(par, g, nr, slabs_x, ierr)
+    type(parallel_t), intent(inout) :: par
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: nr, slabs_x
+    integer, intent(out) :: ierr
+    integer :: px
+    ierr = 1
+    do px = nr, 1, -1
+      if (mod(nr, px) /= 0) cycle
+      if (slabs_x > 0 .and. px /= slabs_x) cycle
+      if (.not. (fits_axis(px, 1) .and. fits_axis(nr / px, 2))) cycle
+      if (nr / px > 1 .and. g%dim /= 3) cycle   ! (2D: the second axis is the vertical)
+      par%px = px
+      par%py = nr / px
+      ierr = 0
+      return
+    end do
+  contains
+    logical function fits_axis(parts, a) result(ok)
+      integer, intent(in) :: parts, a
+      ok = parts <= g%nc(a)
+      if (g%periodic(a) == 1 .and. parts > 1) ok = ok .and. g%nc(a) - (g%nc(a) / parts + 1) >= 2 * par%depth
+    end function fits_axis
+  end subroutine choose_grid
 
   !> Contiguous column ranges for nr ranks with about equal sums of weight (each rank at least
   !> one column): rank r's slab closes before the column that would take its running sum past
@@ -274,16 +343,17 @@ contains
     type(grid_t), intent(in) :: g
     type(particles_t), intent(in) :: p
     real(wp), intent(in) :: busy
-    real(wp) :: cost(0:g%nc(1) - 1), slab(par%t%nranks), new_slab(par%t%nranks), entries, spent
-    integer :: i, c, r, nr, owner(0:g%nc(1) - 1), lo(par%t%nranks), hi(par%t%nranks)
-    nr = par%t%nranks
+    real(wp) :: cost(0:g%nc(1) - 1), slab(par%px), new_slab(par%px), entries, spent
+    integer :: i, c, r, nr, owner(0:g%nc(1) - 1), lo(par%px), hi(par%px)
+    ! the x ranges are balanced (the lateral ones keep their first balance by count)
+    nr = par%px
     spent = busy - par%busy_last
     par%busy_last = busy
     if (nr == 1 .or. par%rebalance_tolerance <= 0.0_wp) return
     cost = 0.0_wp
     do i = 1, p%n
       if (p%ghost(i) /= 0) cycle
-      c = column_of(g, par%cell(i))
+      c = modulo(par%cell(i) - 1, g%nc(1))
       cost(c) = cost(c) + real(g%nnb(i) + g%nnb_m(i), wp) + particle_cost
     end do
     entries = sum(cost)
@@ -453,8 +523,6 @@ contains
     integer, allocatable :: dest(:), perm(:), final(:), send_of(:), new_cell(:)
     integer(int64), allocatable :: key(:)
     real(wp), allocatable :: own(:, :), ghosts(:, :), all_rec(:, :)
-    logical :: to_q
-    integer :: k2
     real(wp) :: t0
 
     nr = par%t%nranks
@@ -477,8 +545,7 @@ contains
     do i = 1, p%n
       dest(i) = -1
       if (p%ghost(i) /= 0) cycle
-      call grid_cell_coords(g, p%pos(:, i), ic)
-      dest(i) = par%col_owner(ic(1))
+      dest(i) = rank_of_cell(par, g, cell_index(g, p%pos(:, i)))
       scount(dest(i) + 1) = scount(dest(i) + 1) + 1
     end do
     fill(1) = 0
@@ -506,19 +573,15 @@ contains
     own = par%rbuf(1:rec, perm)
     new_cell = new_cell(perm)
 
-    ! 3. the halo: each owned particle to every other rank whose slab borders its column
+    ! 3. the halo: each owned particle to every other rank whose block borders its cell
+    ! (every rank is tested: O(ranks) per particle, to be narrowed to the 8 neighbours at scale)
     scount = 0
-    allocate(send_of(n_own * min(2, nr - 1) + 1))   ! (grown when a deeper halo needs more)
+    allocate(send_of(n_own * min(2, nr - 1) + 1))   ! (grown where a particle goes to more ranks)
     m = 0
     do q = 1, nr
       if (q - 1 == me) cycle
       do k = 1, n_own
-        col = column_of(g, new_cell(k))
-        to_q = .false.
-        do k2 = 1, par%depth
-          to_q = to_q .or. col == neighbour_col(g, par%col_lo(q) - k2) .or. col == neighbour_col(g, par%col_hi(q) + k2)
-        end do
-        if (.not. to_q) cycle
+        if (.not. in_halo(par, g, new_cell(k), q - 1)) cycle
         m = m + 1
         if (m > size(send_of)) call grow(send_of)
         send_of(m) = k
@@ -598,22 +661,17 @@ contains
     c = 1 + ic(1) + g%nc(1) * (ic(2) + g%nc(2) * ic(3))
   end function cell_index
 
-  pure integer function column_of(g, c) result(col)
-    type(grid_t), intent(in) :: g
-    integer, intent(in) :: c
-    col = modulo(c - 1, g%nc(1))
-  end function column_of
 
-  !> Column k wrapped on a periodic x axis; -1 outside a closed one.
-  pure integer function neighbour_col(g, k) result(col)
+  !> Cell index k along axis a wrapped on a periodic axis; -1 outside a closed one.
+  pure integer function neighbour_index(g, k, a) result(j)
     type(grid_t), intent(in) :: g
-    integer, intent(in) :: k
-    col = k
-    if (k < 0 .or. k >= g%nc(1)) then
-      col = -1
-      if (g%periodic(1) == 1) col = modulo(k, g%nc(1))
+    integer, intent(in) :: k, a
+    j = k
+    if (k < 0 .or. k >= g%nc(a)) then
+      j = -1
+      if (g%periodic(a) == 1) j = modulo(k, g%nc(a))
     end if
-  end function neighbour_col
+  end function neighbour_index
 
   !> Keeps particles keep(:), in that order.
   subroutine select_particles(p, keep)

@@ -6,7 +6,7 @@ module sph_solver
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
-  use sph_neighbours, only: grid_t, grid_init, grid_update, grid_cell_coords
+  use sph_neighbours, only: grid_t, grid_init, grid_update
   use sph_forces, only: pair_params_t, forces_compute, pair_kind_of
   use sph_density_filter, only: shepard_filter
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity, boundary_side_wall_slip
@@ -21,7 +21,8 @@ module sph_solver
   use sph_mls_filter, only: mls_filter
   use sph_pressure_split, only: pressure_split_pair_pressure, pressure_split_body_force
   use sph_probes, only: probes_t, probes_due, probes_sample
-  use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc, refresh_all
+  use sph_parallel, only: parallel_t, parallel_grid_update, parallel_refresh, refresh_vel_visc, refresh_all, &
+                          parallel_owner_of
   use sph_transport, only: transport_max, transport_bcast_int, transport_bcast_text
   use sph_timers, only: n_phases, wall_seconds, phase_neighbours, phase_wall_velocity, phase_pair_forces, &
                         phase_sps, phase_body_forces, phase_integrate, phase_shifting, phase_density_relax, &
@@ -266,11 +267,10 @@ contains
   !> Each probe to the rank whose slab holds it (a decomposed run; after a rebalance again).
   subroutine solver_assign_probes(s)
     type(solver_t), intent(inout) :: s
-    integer :: k, ic(max_dim)
+    integer :: k
     if (s%probes%active /= 1 .or. .not. s%par%active) return
     do k = 1, s%probes%n
-      call grid_cell_coords(s%grid, s%probes%at(:, k), ic)
-      s%probes%here(k) = merge(1, 0, s%par%col_owner(ic(1)) == s%par%t%rank)
+      s%probes%here(k) = merge(1, 0, parallel_owner_of(s%par, s%grid, s%probes%at(:, k)) == s%par%t%rank)
     end do
   end subroutine solver_assign_probes
 

@@ -18,6 +18,7 @@ SCENES = {
     "channel2d": ("condition8", True, None, {**NO_PROBES, "flow.warm_start": ""}),
     "condition8": ("condition8", False, None, NO_PROBES),
     "channel3d": ("condition8", True, 3, NO_PROBES),
+    "channel3d_probes": ("condition8", True, 3, {}),
 }
 
 
@@ -29,6 +30,7 @@ def main(argv=None) -> int:
     ap.add_argument("--serial", action="store_true")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--overrides", default="", help="extra KEY=VALUE,... (numbers)")
+    ap.add_argument("--slabs-x", type=int, default=0, help="ranks along x (0: chosen; the rest along y)")
     ap.add_argument("--run-dir", default="", help="Simulation.run into this folder (STEPS: simulated ms) instead")
     ap.add_argument("--halo-check", action="store_true",
                     help="check on every rank that each owned particle's neighbours within 2h are held there")
@@ -49,7 +51,7 @@ def main(argv=None) -> int:
         from mpi4py import MPI
         comm = MPI.COMM_WORLD
         rank = comm.Get_rank()
-        info = sim.start_parallel(comm)
+        info = sim.start_parallel(comm, args.slabs_x)
     if args.run_dir:
         until = sim.time + args.steps * 1e-3
         sim.run(until=until, output_every=(until - sim.time) / 4, output_dir=args.run_dir, progress=False)
@@ -78,7 +80,8 @@ def main(argv=None) -> int:
         np.savez(args.out, **state, time=sim.time, step=sim.step,
                  diagnostics=np.array([diag[k] for k in sorted(diag)]),
                  **{key: np.array([i.get(key, 0) for i in infos])
-                    for key in ("owned", "halo", "rebuilds", "rebalances", "owned_fluid", "missing")})
+                    for key in ("owned", "halo", "rebuilds", "rebalances", "owned_fluid", "missing", "ranks_x",
+                                "ranks_y")})
     return 0
 
 

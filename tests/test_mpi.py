@@ -117,6 +117,26 @@ def test_3d_preset_bitwise_on_two_ranks(tmp_path):
     assert np.all(many["missing"] == 0)
 
 
+def test_3d_blocks_across_x_and_y_bitwise(tmp_path):
+    """The 3D preset on 4 ranks as 2 x 2 blocks (x and the lateral y split; the symmetry plane
+    in the upper y blocks) and as 4 lateral slabs: bitwise, every neighbour within 2h held."""
+    one = run("channel3d", 60, tmp_path / "one.npz")
+    for slabs_x, grid in ((2, (2, 2)), (1, (1, 4))):
+        many = run("channel3d", 60, tmp_path / f"many{slabs_x}.npz", 4, "--halo-check", "--slabs-x", str(slabs_x))
+        assert_bitwise(one, many)
+        assert (int(many["ranks_x"][0]), int(many["ranks_y"][0])) == grid
+        assert np.all(many["missing"] == 0)
+
+
+def test_3d_run_folder_with_probes_on_2x2_blocks(tmp_path):
+    """Simulation.run of the 3D preset with its velocity and wave probes on 2 x 2 blocks: the run
+    folder (probes.h5 included) is the one-process folder."""
+    one, many = tmp_path / "one", tmp_path / "many"
+    run("channel3d_probes", 12, tmp_path / "x.npz", 0, "--run-dir", str(one))
+    run("channel3d_probes", 12, tmp_path / "x.npz", 4, "--run-dir", str(many), "--slabs-x", "2")
+    assert_same_files(one, many, ["checkpoint.h5", "diagnostics.h5", "probes.h5"])
+
+
 def test_a_failure_on_one_rank_stops_every_rank_with_its_message(tmp_path):
     """A density out of its window in one slab only: every rank stops at the same step with the
     message of the rank that holds the particle, none waits in a collective (the timeout)."""

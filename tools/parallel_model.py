@@ -15,9 +15,10 @@ measured table); alpha, beta (point-to-point latency and bandwidth) and alpha_r 
 per tree level) are typical InfiniBand HDR figures, not measured here, and say so in the output.
 
 Halo: a block of a x b x c neighbour cells (side 2h + skin = 2.86 dx) holds g = (a+2)(b+2)(c+2) -
-abc cells of copies, one cell on each face where the block has a neighbour. Slabs split x only (the
-present code: sph_parallel); blocks split x, then y, then z (the decomposition still to build), the
-block axes chosen to keep the blocks closest to cubes.
+abc cells of copies, one cell on each face where the block has a neighbour. Decompositions: slabs
+(x only), xy (x and the lateral y, the depth whole: what sph_parallel does since 2026-12-22) and
+xyz (the depth split too: not built; wave probes read whole water columns), the block axes chosen
+to keep the blocks closest to cubes.
 """
 from __future__ import annotations
 
@@ -62,9 +63,10 @@ def cells(flume: dict) -> tuple[int, int, int]:
             max(1, round(flume["depth"] / side)))
 
 
-def split(nc: tuple[int, int, int], ranks: int, slabs: bool) -> tuple[int, int, int] | None:
-    """Ranks per axis: slabs (x only) or the most cube-like blocks; None where no split fits."""
-    if slabs:
+def split(nc: tuple[int, int, int], ranks: int, how: str) -> tuple[int, int, int] | None:
+    """Ranks per axis: slabs (x only), xy (x and y, z whole: the code since 2026-12-22) or xyz,
+    the most cube-like blocks; None where no split fits."""
+    if how == "slabs":
         return (ranks, 1, 1) if ranks <= nc[0] else None
     best, best_score = None, math.inf
     for px in range(1, ranks + 1):
@@ -74,7 +76,7 @@ def split(nc: tuple[int, int, int], ranks: int, slabs: bool) -> tuple[int, int, 
             if (ranks // px) % py:
                 continue
             pz = ranks // (px * py)
-            if px > nc[0] or py > nc[1] or pz > nc[2]:
+            if px > nc[0] or py > nc[1] or pz > nc[2] or (how == "xy" and pz > 1):
                 continue
             a, b, c = nc[0] / px, nc[1] / py, nc[2] / pz
             score = max(a, b, c) / min(a, b, c)
@@ -83,9 +85,9 @@ def split(nc: tuple[int, int, int], ranks: int, slabs: bool) -> tuple[int, int, 
     return best
 
 
-def step_time(flume: dict, ranks: int, slabs: bool, k: dict) -> dict | None:
+def step_time(flume: dict, ranks: int, how: str, k: dict) -> dict | None:
     nc = cells(flume)
-    per_axis = split(nc, ranks, slabs)
+    per_axis = split(nc, ranks, how)
     if per_axis is None:
         return None
     n_total = flume["length"] * flume["width"] * flume["depth"] / flume["dx"] ** 3 * 1.25   # + walls and bed
@@ -102,30 +104,32 @@ def step_time(flume: dict, ranks: int, slabs: bool, k: dict) -> dict | None:
     return {"particles": n_total, "per_rank": n, "halo_per_rank": g, "step_s": t}
 
 
-def table(k: dict, slabs: bool) -> pd.DataFrame:
+def table(k: dict, how: str) -> pd.DataFrame:
     rows = []
     for name, flume in FLUMES.items():
-        one = step_time(flume, 1, True, k)["step_s"]
+        one = step_time(flume, 1, "slabs", k)["step_s"]
         for ranks in (16, 64, 256, 1024):
-            r = step_time(flume, ranks, slabs, k)
+            r = step_time(flume, ranks, how, k)
             if r is None:
-                rows.append({"flume": name, "ranks": ranks, "decomposition": "slabs" if slabs else "blocks",
+                rows.append({"flume": name, "ranks": ranks, "decomposition": how,
                              "particles": None, "per_rank": None, "step_ms": None, "efficiency": None})
                 continue
-            rows.append({"flume": name, "ranks": ranks, "decomposition": "slabs" if slabs else "blocks",
+            rows.append({"flume": name, "ranks": ranks, "decomposition": how,
                          "particles": r["particles"], "per_rank": r["per_rank"], "halo_ratio": r["halo_per_rank"] / r["per_rank"],
                          "step_ms": 1e3 * r["step_s"], "efficiency": one / (ranks * r["step_s"])})
     return pd.DataFrame(rows)
 
 
 def weak(k: dict, per_rank: float = 1.0e5) -> pd.DataFrame:
-    """Weak scaling at per_rank particles per rank, cubic blocks of the flume's resolution dx 2.5 mm."""
+    """Weak scaling at per_rank particles per rank: blocks of the xy decomposition through the
+    whole depth of the dx 2.5 mm flume (square in plan), halo on their four sides."""
     rows = []
     one = per_rank * (k["c"] + k["k_own"])
-    side = (per_rank / 1.25) ** (1 / 3) / CELL_DX   # block side in cells
+    depth_cells = cells(FLUMES["dx 2.5 mm, full width"])[2]
+    side = math.sqrt(per_rank / (1.25 * CELL_DX ** 3) / depth_cells)   # block side in cells
     for ranks in (16, 64, 256, 1024):
-        g = per_rank * ((side + 2) ** 3 - side ** 3) / side ** 3
-        t = (one + g * k["k_ghost"] + REFRESHES * 26 * ALPHA + REFRESHES * g * BYTES_PER_COPY / BETA
+        g = per_rank * ((side + 2) ** 2 - side ** 2) / side ** 2
+        t = (one + g * k["k_ghost"] + REFRESHES * 8 * ALPHA + REFRESHES * g * BYTES_PER_COPY / BETA
              + REDUCTIONS * ALPHA_R * math.log2(ranks))
         rows.append({"ranks": ranks, "per_rank": per_rank, "halo_ratio": g / per_rank, "step_ms": 1e3 * t,
                      "efficiency": one / t})
@@ -152,10 +156,10 @@ def main() -> int:
           f"c = {k['c'] * 1e6:.2f} us, k_ghost = {k['k_ghost'] * 1e6:.3f} us, k_own = {k['k_own'] * 1e6:.3f} us "
           f"per particle-step; network (assumed, InfiniBand HDR): latency {ALPHA * 1e6:.1f} us, "
           f"{BETA / 1e9:.0f} GB/s, reductions {ALPHA_R * 1e6:.1f} us per tree level")
-    out = pd.concat([table(k, slabs=True), table(k, slabs=False)])
+    out = pd.concat([table(k, how) for how in ("slabs", "xy", "xyz")])
     fmt = markdown if args.markdown else (lambda df: df.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     print(fmt(out))
-    print("weak scaling, 1e5 particles per rank, cubic blocks:")
+    print("weak scaling, 1e5 particles per rank, xy blocks through the depth (dx 2.5 mm):")
     print(fmt(weak(k)))
     return 0
 

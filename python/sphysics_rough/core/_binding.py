@@ -90,17 +90,19 @@ class CoreSolver:
         _call("api_set_drag_profile", self._s, z, af, error=ConfigError)
 
     # -- several processes (sph_parallel) -------------------------------------------------
-    def parallel_start(self, comm) -> None:
+    def parallel_start(self, comm, slabs_x: int = 0) -> None:
         """Splits the run over the ranks of ``comm`` (an mpi4py communicator), after setup, every
-        rank holding the same particles. Particle views are stale after every advance then."""
-        _call("api_parallel_start", self._s, int(comm.py2f()), error=ConfigError)
+        rank holding the same particles; ``slabs_x`` ranks along x (0: chosen), the rest along y
+        (3D). Particle views are stale after every advance then."""
+        _call("api_parallel_start", self._s, int(comm.py2f()), int(slabs_x), error=ConfigError)
 
     def parallel_info(self) -> dict[str, int]:
         """built_with_mpi, decomposed, rank, ranks, owned (particles advanced here), halo
         (copies of other ranks' particles here), rebuilds, rebalances (slab boundaries moved)."""
-        info = np.zeros(8, dtype=np.int32)
+        info = np.zeros(10, dtype=np.int32)
         _api().api_parallel_info(self._s, info)
-        keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds", "rebalances")
+        keys = ("built_with_mpi", "decomposed", "rank", "ranks", "owned", "halo", "rebuilds", "rebalances",
+                "ranks_x", "ranks_y")
         return dict(zip(keys, (int(v) for v in info)))
 
     def parallel_seconds(self) -> dict[str, float]:

@@ -191,10 +191,11 @@ class Simulation:
         }
 
     # -- one run over several processes (docs/parallel.md) --------------------------------
-    def start_parallel(self, comm) -> dict[str, int]:
+    def start_parallel(self, comm, slabs_x: int = 0) -> dict[str, int]:
         """Splits this run over the ranks of the mpi4py communicator ``comm`` (every rank built the
-        same case): from here each rank advances the particles of its slab. Returns parallel_info."""
-        self._core.parallel_start(comm)
+        same case): from here each rank advances the particles of its block. ``slabs_x``: ranks
+        along x (0: chosen, x first), the rest along y (3D). Returns parallel_info."""
+        self._core.parallel_start(comm, slabs_x)
         self._comm = comm
         self._io_rank = comm.Get_rank() == 0
         if self.probes is not None and not self._io_rank:
