@@ -153,6 +153,7 @@ py.install_sources(
   'python/sphysics_rough/core/export.py',
   'python/sphysics_rough/core/io.py',
   'python/sphysics_rough/core/probes.py',
+  'python/sphysics_rough/core/ranks.py',
   'python/sphysics_rough/core/resources.py',
   'python/sphysics_rough/core/simulation.py',
   subdir: 'sphysics_rough/core')

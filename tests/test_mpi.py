@@ -219,3 +219,23 @@ def test_checkpoint_of_two_ranks_resumes_on_three_as_on_one_process(tmp_path):
         done = subprocess.run(cmd, env=ENV, capture_output=True, text=True, timeout=600)
         assert done.returncode == 0, " ".join(cmd) + "\n" + done.stdout[-2000:] + done.stderr[-2000:]
     assert_same_files(one, many, ["checkpoint.h5", "diagnostics.h5", "probes.h5"])
+
+
+def test_a_sweep_gives_each_member_two_ranks(tmp_path):
+    """`sweep --ranks 2`: each run its own mpirun of 2 ranks; the table's U is the one-rank
+    sweep's, bitwise (the same runs, split)."""
+    common = [sys.executable, "-m", "sphysics_rough", "sweep", "condition8", "--quick", "--until", "0.04",
+              "--output-every", "0.01",
+              "--set", "bed.drag_cd=0.3,0.5", "--workers", "1", "--no-figures", "--no-progress"]
+    tables = {}
+    for ranks in (1, 2):
+        out = tmp_path / f"sweep{ranks}"
+        done = subprocess.run(common + ["--out", str(out), "--ranks", str(ranks)], env=ENV, capture_output=True,
+                              text=True, timeout=900)
+        assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+        import pandas as pd
+        tables[ranks] = pd.read_csv(out / "results.csv")
+    one, two = tables[1], tables[2]
+    assert list(one.status) == ["ok", "ok"] and list(two.status) == ["ok", "ok"]
+    assert np.array_equal(one.bulk_u.to_numpy(), two.bulk_u.to_numpy())
+    assert (two.get("ranks", pd.Series([2, 2])) == 2).all()

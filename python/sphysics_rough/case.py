@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 
 from .core import checkpoint, export, io, probes, resources
+from .core.ranks import launched_ranks
 from . import cli
 from .instruments import plotting, uniform_flow
 from .core._binding import SimulationError
@@ -145,14 +146,6 @@ def _check_flags(ap: argparse.ArgumentParser, args) -> None:
              "a finite number of wall seconds >= 0 (0: at every output)")):
         if value is not None and not ok(value):
             ap.error(f"{flag} {value!r} is out of range: must be {rule}")
-
-
-def launched_ranks() -> int:
-    """The number of processes mpirun or srun started for this command (1: not launched so)."""
-    for key in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_SIZE", "MPI_LOCALNRANKS"):
-        if os.environ.get(key, "").isdigit():
-            return int(os.environ[key])
-    return 1
 
 
 class _Ranks:

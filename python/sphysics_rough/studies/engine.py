@@ -49,6 +49,7 @@ class Job:
     config: dict
     run_dir: str | None = None         # outputs and result.json; None: no files (in memory)
     threads: int = 1
+    ranks: int = 1                     # MPI ranks of the run (mpirun; docs/parallel.md), threads each
     until: float | None = None         # default: the case's time.end_time
     output_every: float | None = None  # default: the case's time.output_every
     average_fraction: float = 0.5      # metrics average over the last (1 - fraction) of the run
@@ -124,6 +125,11 @@ def run_job(job: Job | dict) -> dict:
     from ..core.simulation import Simulation, resume
 
     job = Job.from_dict(job) if isinstance(job, dict) else job
+    if job.ranks > 1 and not job.error:
+        from ..core.ranks import launched_ranks
+        if launched_ranks() <= 1:
+            return _run_on_ranks(job)
+        return _run_job_as_rank(job)
     if job.error:
         row = empty_row(job, job.error, "ConfigError")
         if job.run_dir is not None:
@@ -177,6 +183,80 @@ def run_job(job: Job | dict) -> dict:
             row.update(particles=sim.n_particles, fluid=int(sim.initial.n_fluid), steps=sim.step, simulated_s=sim.time)
         row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     if run_dir is not None:
+        write_result(run_dir, row)
+    return row
+
+
+def _run_on_ranks(job: Job) -> dict:
+    """A job of several ranks: `mpirun -n RANKS python -m sphysics_rough.studies.engine --run-job`
+    in its folder (the run is split; rank 0 writes the result), then its row."""
+    if job.run_dir is None:
+        row = empty_row(job, f"job {job.label!r}: a run on {job.ranks} ranks needs a run folder", "ConfigError")
+        return row
+    run_dir = Path(job.run_dir)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    mpirun = shutil.which("mpirun") or shutil.which("srun")
+    if mpirun is None:
+        row = empty_row(job, f"job {job.label!r} asks for {job.ranks} ranks, but neither mpirun nor srun is "
+                             f"installed (tools/setup.sh installs OpenMPI)", "ConfigError")
+        write_result(run_dir, row)
+        return row
+    io.write_json(run_dir / JOB_FILE, job.to_dict(), indent=1)
+    env = dict(os.environ, OMP_NUM_THREADS=str(job.threads), MPLBACKEND="Agg")
+    launch = [mpirun, "-n", str(job.ranks)]
+    if Path(mpirun).name == "mpirun" and job.ranks * job.threads > available_cores():
+        launch.append("--oversubscribe")
+    proc = subprocess.run(launch + [sys.executable, "-m", "sphysics_rough.studies.engine", "--run-job",
+                                    str(run_dir / JOB_FILE)], env=env, capture_output=True, text=True)
+    row = read_result(run_dir)
+    if proc.returncode != 0 or row is None:
+        row = empty_row(job, f"the run's {job.ranks} ranks ended with exit code {proc.returncode}: "
+                             f"{proc.stderr.strip()[-1500:]}", "ProcessError")
+        write_result(run_dir, row)
+    return row
+
+
+def _run_job_as_rank(job: Job) -> dict:
+    """One rank of a job launched on several (by _run_on_ranks): every rank builds the case and
+    runs its block; rank 0 prepares the folder, computes the metrics from the files and writes the
+    row. (A job on ranks starts again from the beginning after a kill: no resume of its attempt.)"""
+    from mpi4py import MPI
+    from ..core._binding import set_num_threads
+    from ..core.simulation import Simulation
+
+    comm = MPI.COMM_WORLD
+    root = comm.Get_rank() == 0
+    run_dir = Path(job.run_dir)
+    if root:
+        for stale in ("snapshots", "diagnostics.h5", RESULT_FILE, "checkpoint.h5"):
+            p = run_dir / stale
+            if p.is_dir():
+                shutil.rmtree(p)
+            elif p.exists():
+                p.unlink()
+    comm.Barrier()
+    set_num_threads(int(job.threads))
+    row = empty_row(job)
+    sim = None
+    t0, cpu0 = time.perf_counter(), time.process_time()
+    try:
+        cfg = CaseConfig.from_dict(job.config)
+        until = job.until if job.until is not None else cfg.time.end_time
+        sim = Simulation(cfg)
+        sim.start_parallel(comm)
+        diag = sim.run(until=until, output_every=job.output_every, output_dir=run_dir, progress=False)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - cpu0
+        row.update(status="ok", wall_s=wall, cpu_s=cpu, particle_steps_per_s=sim.n_particles * sim.step / wall)
+        if root:
+            row.update(_job_metrics(job, cfg, run_dir, diag))
+    except Exception as exc:   # a blow-up is a result (every rank raises it at the same step)
+        row.update(error=str(exc), error_type=type(exc).__name__, failure=_failure(exc),
+                   wall_s=time.perf_counter() - t0, cpu_s=time.process_time() - cpu0)
+    if sim is not None:
+        row.update(particles=sim.n_particles, fluid=int(sim.initial.n_fluid), steps=sim.step, simulated_s=sim.time,
+                   ranks=job.ranks)
+    if root:
+        row["peak_rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
         write_result(run_dir, row)
     return row
 
@@ -328,7 +408,9 @@ class DaskExecutor:
         if self.client is not None:
             self._execute(self.client, jobs, on_row, progress)
             return
-        n = self.workers if self.workers is not None else min(len(jobs), max(1, available_cores() // self.threads))
+        # a job on several ranks occupies threads x ranks cores (its own mpirun)
+        per_job = self.threads * max(1, max((job.ranks for job in jobs), default=1))
+        n = self.workers if self.workers is not None else min(len(jobs), max(1, available_cores() // per_job))
         with dask_client(self.scheduler, n, self.threads) as client:
             self._execute(client, jobs, on_row, progress)
 

@@ -221,12 +221,13 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
           threads: int = 1, workers: int | None = None, scheduler: str | None = None, client=None,
           retry_failed: bool = False, average_fraction: float = 0.5, table: str = "results",
           figures: bool = True, progress: bool = True, members: int | None = None,
-          refresh_metrics: bool = False) -> pd.DataFrame:
+          refresh_metrics: bool = False, ranks: int = 1) -> pd.DataFrame:
     """Runs every combination of ``grid`` over ``case`` and returns the results table (one row
     per run, in grid order; also written to OUT/TABLE.parquet and .csv).
 
     ``until``/``output_every`` set time.end_time/time.output_every of every run; ``threads`` is
-    the OpenMP threads per run; metrics average over the last (1 - average_fraction) of each run.
+    the OpenMP threads per run (per rank where ``ranks`` > 1: each run then its own mpirun of
+    ``ranks`` processes, split as docs/parallel.md describes); metrics average over the last (1 - average_fraction) of each run.
     Runs execute on ``client``, else on the cluster at ``scheduler``, else on a LocalCluster of
     ``workers`` processes. The frame's ``attrs["submitted"]`` is the number of runs executed.
 
@@ -242,6 +243,8 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
         raise ValueError(f"average_fraction = {average_fraction!r} is out of range: must be in [0, 1)")
     if threads < 1:
         raise ValueError(f"threads = {threads!r} is out of range: must be >= 1")
+    if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
+        raise ValueError(f"ranks = {ranks!r} is out of range: must be an integer >= 1 (MPI ranks per run)")
     if client is None and scheduler is None:   # (a cluster's workers check their own cores as they run)
         resources.check_threads(threads)
     fixed = dict(fixed or {})
@@ -262,7 +265,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     runs_dir = out / "runs"
     param_names = list(dict.fromkeys(k for r in runs for k in r.params))
     jobs = [studies.Job(label=r.hash, hash=r.hash, config=_run_dict(r.config), run_dir=str(runs_dir / r.hash),
-                        threads=threads, average_fraction=average_fraction, error=r.error) for r in runs]
+                        threads=threads, ranks=ranks, average_fraction=average_fraction, error=r.error) for r in runs]
     if refresh_metrics:   # a mistyped folder must not start the whole sweep in a new one
         if not runs_dir.is_dir():
             raise ValueError(f"refresh_metrics (--refresh-metrics): {out} holds no recorded sweep (no folder "
@@ -419,7 +422,7 @@ def _flatten(table: dict, prefix: str = "") -> dict:
     return flat
 
 
-SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "threads", "workers",
+SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "threads", "ranks", "workers",
                    "out", "scheduler", "average_fraction", "members", "set", "grid"}
 
 
@@ -427,7 +430,7 @@ SWEEP_FILE_KEYS = {"case", "quick", "preset", "dim", "until", "output_every", "t
 _SWEEP_FILE_TYPES = {
     "quick": ((bool,), "true or false (a TOML boolean, without quotes)"), "preset": ((str,), "a string"),
     "dim": ((int,), "the integer 2 or 3"), "until": ((int, float), "a number [s]"),
-    "output_every": ((int, float), "a number [s]"), "threads": ((int,), "an integer"),
+    "output_every": ((int, float), "a number [s]"), "threads": ((int,), "an integer"), "ranks": ((int,), "an integer"),
     "workers": ((int,), "an integer"), "members": ((int,), "an integer"), "out": ((str,), "a string (a folder)"),
     "scheduler": ((str,), "a string (an address)"), "average_fraction": ((int, float), "a number in [0, 1)"),
     "case": ((str, list), "a case name or a list of them"),
@@ -448,7 +451,7 @@ def load_sweep_file(path: str | Path) -> dict:
     for key, (kinds, want) in _SWEEP_FILE_TYPES.items():
         if key in data and (isinstance(data[key], bool) and bool not in kinds or not isinstance(data[key], kinds)):
             raise ValueError(f"sweep file {path}: {key} = {data[key]!r} must be {want}")
-    for key in ("threads", "workers", "members"):
+    for key in ("threads", "ranks", "workers", "members"):
         if key in data and data[key] < 1:
             raise ValueError(f"sweep file {path}: {key} = {data[key]!r} is out of range: must be an integer >= 1")
     if "dim" in data and data["dim"] not in (2, 3):
@@ -476,6 +479,8 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     ap.add_argument("--output-every", type=float, default=None, help="snapshot interval [s]")
     ap.add_argument("--out", type=Path, default=None, help="sweep folder")
     ap.add_argument("--threads", type=int, default=None, help="OpenMP threads per run (default 1)")
+    ap.add_argument("--ranks", type=int, default=None, metavar="N",
+                    help="MPI ranks per run (default 1): each run its own mpirun -n N (docs/parallel.md)")
     ap.add_argument("--workers", type=int, default=None, help="LocalCluster worker processes "
                     "(default: cores // threads)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
@@ -503,7 +508,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="compute the metrics of the recorded runs again (a metric added since they ran)")
     ap.add_argument("--no-figures", action="store_true", help="no figures")
     args = ap.parse_args(argv)
-    for flag, value in (("--threads", args.threads), ("--workers", args.workers), ("--members", args.members)):
+    for flag, value in (("--threads", args.threads), ("--ranks", args.ranks), ("--workers", args.workers),
+                        ("--members", args.members)):
         if value is not None and value < 1:
             ap.error(f"{flag} {value} is out of range: must be an integer >= 1")
     if args.threads is not None and args.scheduler is None:   # (a cluster's workers check their own cores)
@@ -541,7 +547,7 @@ def main(argv: list[str] | None = None) -> int:
                       average_fraction=(args.average_fraction if args.average_fraction is not None
                                         else spec.get("average_fraction", 0.5)),
                       table=args.table, figures=not args.no_figures, progress=not args.no_progress,
-                      members=members)
+                      members=members, ranks=args.ranks or spec.get("ranks", 1))
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
