@@ -239,3 +239,34 @@ def test_a_sweep_gives_each_member_two_ranks(tmp_path):
     assert list(one.status) == ["ok", "ok"] and list(two.status) == ["ok", "ok"]
     assert np.array_equal(one.bulk_u.to_numpy(), two.bulk_u.to_numpy())
     assert (two.get("ranks", pd.Series([2, 2])) == 2).all()
+
+
+def test_sigterm_on_ranks_checkpoints_and_resumes_on_one_process(tmp_path):
+    """SIGTERM to mpirun (as a scheduler sends it) mid-run: every rank stops at the same step,
+    rank 0 writes the checkpoint and says how to resume; resumed on one process, the run ends
+    with the state of the uninterrupted run, bitwise."""
+    import signal
+    import time as _time
+    import h5py
+    common = ["-m", "sphysics_rough.case", "condition8", "--quick", "--until", "2", "--no-progress"]
+    ref, cut = tmp_path / "ref", tmp_path / "cut"
+    done = subprocess.run([sys.executable, *common, "--out", str(ref)], env=ENV, capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    proc = subprocess.Popen([MPIRUN, "-n", "2", "--oversubscribe", sys.executable, *common, "--out", str(cut)],
+                            env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = _time.monotonic() + 120
+    while not (cut / "snapshots").is_dir() or len(list((cut / "snapshots").glob("snap_*.h5"))) < 2:
+        assert proc.poll() is None and _time.monotonic() < deadline, "the run ended before the signal"
+        _time.sleep(0.2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode != 0, "the run was not interrupted"
+    assert "run interrupted" in err and "--resume" in err, err[-2000:]
+    done = subprocess.run([sys.executable, "-m", "sphysics_rough.case", "--resume", str(cut), "--no-progress"],
+                          env=ENV, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    last = sorted((ref / "snapshots").glob("snap_*.h5"))[-1].name
+    with h5py.File(ref / "snapshots" / last) as a, h5py.File(cut / "snapshots" / last) as b:
+        for key in ("pos", "vel", "rho"):
+            assert np.array_equal(a[key][()], b[key][()]), key
