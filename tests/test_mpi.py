@@ -270,3 +270,15 @@ def test_sigterm_on_ranks_checkpoints_and_resumes_on_one_process(tmp_path):
     with h5py.File(ref / "snapshots" / last) as a, h5py.File(cut / "snapshots" / last) as b:
         for key in ("pos", "vel", "rho"):
             assert np.array_equal(a[key][()], b[key][()]), key
+
+
+def test_more_ranks_than_the_domain_holds_is_refused_in_one_line(tmp_path):
+    """8 ranks for a 2D domain of 7 neighbour-cell columns: the run is refused on every rank with
+    one line (the reason and the way out), exit 2, no rank left waiting, no traceback."""
+    done = subprocess.run([MPIRUN, "-n", "8", "--oversubscribe", sys.executable, "-m", "sphysics_rough.case",
+                           "condition8", "--quick", "--set", "geometry.dx=0.02", "--until", "0.05", "--no-progress",
+                           "--out", str(tmp_path / "run")], env=ENV, capture_output=True, text=True, timeout=300)
+    assert done.returncode != 0
+    lines = [ln for ln in done.stderr.splitlines() if ln.startswith("error:")]
+    assert lines and "too many ranks" in lines[0] and "use fewer ranks" in lines[0]
+    assert "Traceback" not in done.stderr and "internal error" not in done.stderr

@@ -325,10 +325,24 @@ def _start_run(args, cfg: CaseConfig, sim: Simulation, run_dir: Path) -> int:
     print(expected_cost(cfg, sim.n_particles, args.until))
     if _RANKS is not None:
         _RANKS.go(True)
-        info = sim.start_parallel(_RANKS.comm)
-        print(f"split over {info['ranks']} ranks (slabs along x), {info['owned']} particles on rank 0")
+        if not _split(sim):
+            return 2
     return _run_and_report(cfg, sim, run_dir, args, until=args.until, output_every=args.output_every,
                            resume_hint=f"--resume {run_dir}")
+
+
+def _split(sim: Simulation) -> bool:
+    """Splits the run over the ranks (every rank calls it); a refusal (a build without MPI, more
+    ranks than the domain has cells for) is the same on every rank: said once, no rank left waiting."""
+    try:
+        info = sim.start_parallel(_RANKS.comm)
+    except ValueError as exc:
+        _ranks_finished()
+        print(f"error: {exc}", file=sys.stderr)
+        return False
+    print(f"split over {info['ranks']} ranks ({info['ranks_x']} along x x {info['ranks_y']} along y), "
+          f"{info['owned']} particles on rank 0")
+    return True
 
 
 def _ranks_finished() -> None:
@@ -345,7 +359,8 @@ def _follow_run(args, sim: Simulation, run_dir: Path) -> int:
 
 def _follow(sim: Simulation, run_dir: Path, until, output_every) -> int:
     """This rank's share of the run rank 0 leads (it writes the files)."""
-    sim.start_parallel(_RANKS.comm)
+    if not _split(sim):
+        return 2
     try:
         sim.run(until=until, output_every=output_every, output_dir=run_dir, progress=False, handle_signals=True)
         _ranks_finished()
@@ -428,8 +443,8 @@ def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) 
           f"({sim.n_particles} particles) -> until t = {until:g} s")
     if _RANKS is not None:
         _RANKS.go(True)
-        info = sim.start_parallel(_RANKS.comm)   # (the checkpoint's list, as it stands: bitwise)
-        print(f"split over {info['ranks']} ranks (slabs along x), {info['owned']} particles on rank 0")
+        if not _split(sim):   # (it adopts the checkpoint's list as it stands: bitwise)
+            return 2
     return _run_and_report(cfg, sim, run_dir, args, until=until, output_every=output_every,
                            resume_hint=f"--resume {run_dir}")
 
