@@ -38,6 +38,8 @@ module sph_parallel
   !> relative cost of a wall particle against a fluid one in the first column balance (walls list
   !> fluid only); later balances count list entries, plus particle_cost per particle
   real(wp), parameter :: wall_weight = 0.25_wp, particle_cost = 8.0_wp
+  !> the deepest halo (cells on either side) a decomposition uses
+  integer, parameter :: max_halo = 2
 
   type parallel_t
     logical :: active = .false.
@@ -259,6 +261,55 @@ contains
       end do
     end function near_range
   end function in_halo
+
+  !> The ranks other than me whose halo holds cell c, in rank order: the owners of the cells
+  !> within depth of c along each split axis are the candidates, in_halo decides.
+  subroutine halo_targets(par, g, c, me, targets, n)
+    type(parallel_t), intent(in) :: par
+    type(grid_t), intent(in) :: g
+    integer, intent(in) :: c, me
+    integer, intent(out) :: targets(:), n
+    integer :: ix, iy, dx, dy, jx, jy, rx(2 * max_halo + 1), ry(2 * max_halo + 1), nx, ny, a, b, q, k
+    ix = modulo(c - 1, g%nc(1))
+    iy = modulo((c - 1) / g%nc(1), g%nc(2))
+    nx = 0
+    do dx = -par%depth, par%depth
+      jx = neighbour_index(g, ix + dx, 1)
+      if (jx < 0) cycle
+      if (any(rx(1:nx) == par%col_owner(jx))) cycle
+      nx = nx + 1
+      rx(nx) = par%col_owner(jx)
+    end do
+    ny = 0
+    do dy = -par%depth, par%depth
+      jy = neighbour_index(g, iy + dy, 2)
+      if (jy < 0) cycle
+      if (any(ry(1:ny) == par%row_owner(jy))) cycle
+      ny = ny + 1
+      ry(ny) = par%row_owner(jy)
+    end do
+    n = 0
+    do b = 1, ny
+      do a = 1, nx
+        q = rx(a) + par%px * ry(b)
+        if (q == me) cycle
+        if (.not. in_halo(par, g, c, q)) cycle
+        n = n + 1
+        targets(n) = q
+      end do
+    end do
+    ! rank order (the refresh lists are built per rank in that order)
+    do a = 2, n
+      q = targets(a)
+      k = a - 1
+      do while (k >= 1)
+        if (targets(k) <= q) exit
+        targets(k + 1) = targets(k)
+        k = k - 1
+      end do
+      targets(k + 1) = q
+    end do
+  end subroutine halo_targets
 
   !> The rank owning cell c (1-based global index).
   pure integer function rank_of_cell(par, g, c) result(r)
@@ -521,6 +572,7 @@ contains
     integer :: nr, me, rec, i, k, q, m, n_own, n_ghost, n_loc, col, ic(max_dim), pos_k
     integer :: scount(par%t%nranks), rcount(par%t%nranks), fill(par%t%nranks + 1)
     integer, allocatable :: dest(:), perm(:), final(:), send_of(:), new_cell(:)
+    integer :: targets(64), n_targets, c2
     integer(int64), allocatable :: key(:)
     real(wp), allocatable :: own(:, :), ghosts(:, :), all_rec(:, :)
     real(wp) :: t0
@@ -573,19 +625,27 @@ contains
     own = par%rbuf(1:rec, perm)
     new_cell = new_cell(perm)
 
-    ! 3. the halo: each owned particle to every other rank whose block borders its cell
-    ! (every rank is tested: O(ranks) per particle, to be narrowed to the 8 neighbours at scale)
+    ! 3. the halo: each owned particle to every other rank whose block borders its cell; the
+    ! candidates are the owners of the cells within depth of it (a few ranks, not all), tested
+    ! exactly; to each rank in the owned order (its copies arrive in that order)
     scount = 0
-    allocate(send_of(n_own * min(2, nr - 1) + 1))   ! (grown where a particle goes to more ranks)
-    m = 0
+    do k = 1, n_own
+      call halo_targets(par, g, new_cell(k), me, targets, n_targets)
+      do c2 = 1, n_targets
+        scount(targets(c2) + 1) = scount(targets(c2) + 1) + 1
+      end do
+    end do
+    fill(1) = 0
     do q = 1, nr
-      if (q - 1 == me) cycle
-      do k = 1, n_own
-        if (.not. in_halo(par, g, new_cell(k), q - 1)) cycle
-        m = m + 1
-        if (m > size(send_of)) call grow(send_of)
-        send_of(m) = k
-        scount(q) = scount(q) + 1
+      fill(q + 1) = fill(q) + scount(q)
+    end do
+    m = fill(nr + 1)
+    allocate(send_of(max(1, m)))
+    do k = 1, n_own
+      call halo_targets(par, g, new_cell(k), me, targets, n_targets)
+      do c2 = 1, n_targets
+        fill(targets(c2) + 1) = fill(targets(c2) + 1) + 1
+        send_of(fill(targets(c2) + 1)) = k
       end do
     end do
     call ensure(par%sbuf, rec, m)
@@ -735,12 +795,5 @@ contains
     allocate(buf(rec, max(1, m + m / 4)))
   end subroutine ensure
 
-  subroutine grow(a)
-    integer, allocatable, intent(inout) :: a(:)
-    integer, allocatable :: b(:)
-    allocate(b(2 * size(a)))
-    b(1:size(a)) = a
-    call move_alloc(b, a)
-  end subroutine grow
 
 end module sph_parallel
