@@ -15,7 +15,7 @@ module sph_exact_sum
   use, intrinsic :: iso_fortran_env, only: int64
   implicit none
   private
-  public :: fixed_kind, to_fixed, from_fixed, exact_sum_reduce, fixed_limit
+  public :: fixed_kind, to_fixed, from_fixed, exact_sum_reduce
 
   integer, parameter :: fixed_kind = selected_int_kind(38)
   !> 2^64: the fixed-point quantum is 2^-64 (5.4e-20)

@@ -269,25 +269,11 @@ contains
     type(grid_t), intent(in) :: g
     integer, intent(in) :: c, me
     integer, intent(out) :: targets(:), n
-    integer :: ix, iy, dx, dy, jx, jy, rx(2 * max_halo + 1), ry(2 * max_halo + 1), nx, ny, a, b, q, k
+    integer :: ix, iy, rx(2 * max_halo + 1), ry(2 * max_halo + 1), nx, ny, a, b, q, k
     ix = modulo(c - 1, g%nc(1))
     iy = modulo((c - 1) / g%nc(1), g%nc(2))
-    nx = 0
-    do dx = -par%depth, par%depth
-      jx = neighbour_index(g, ix + dx, 1)
-      if (jx < 0) cycle
-      if (any(rx(1:nx) == par%col_owner(jx))) cycle
-      nx = nx + 1
-      rx(nx) = par%col_owner(jx)
-    end do
-    ny = 0
-    do dy = -par%depth, par%depth
-      jy = neighbour_index(g, iy + dy, 2)
-      if (jy < 0) cycle
-      if (any(ry(1:ny) == par%row_owner(jy))) cycle
-      ny = ny + 1
-      ry(ny) = par%row_owner(jy)
-    end do
+    call owners_near(ix, 1, par%col_owner, rx, nx)
+    call owners_near(iy, 2, par%row_owner, ry, ny)
     n = 0
     do b = 1, ny
       do a = 1, nx
@@ -309,6 +295,21 @@ contains
       end do
       targets(k + 1) = q
     end do
+  contains
+    !> The distinct owners (rank coordinates along axis ax) of the cells within depth of index i.
+    subroutine owners_near(i, ax, owner, found, nf)
+      integer, intent(in) :: i, ax, owner(0:)
+      integer, intent(out) :: found(:), nf
+      integer :: d, j
+      nf = 0
+      do d = -par%depth, par%depth
+        j = neighbour_index(g, i + d, ax)
+        if (j < 0) cycle
+        if (any(found(1:nf) == owner(j))) cycle
+        nf = nf + 1
+        found(nf) = owner(j)
+      end do
+    end subroutine owners_near
   end subroutine halo_targets
 
   !> The rank owning cell c (1-based global index).
@@ -573,6 +574,7 @@ contains
     integer :: scount(par%t%nranks), rcount(par%t%nranks), fill(par%t%nranks + 1)
     integer, allocatable :: dest(:), perm(:), final(:), send_of(:), new_cell(:)
     integer :: targets(64), n_targets, c2
+    integer, allocatable :: pair_k(:), pair_q(:)
     integer(int64), allocatable :: key(:)
     real(wp), allocatable :: own(:, :), ghosts(:, :), all_rec(:, :)
     real(wp) :: t0
@@ -628,25 +630,32 @@ contains
     ! 3. the halo: each owned particle to every other rank whose block borders its cell; the
     ! candidates are the owners of the cells within depth of it (a few ranks, not all), tested
     ! exactly; to each rank in the owned order (its copies arrive in that order)
-    scount = 0
+    m = 0
+    allocate(pair_k(max(1, n_own)), pair_q(max(1, n_own)))
     do k = 1, n_own
       call halo_targets(par, g, new_cell(k), me, targets, n_targets)
       do c2 = 1, n_targets
-        scount(targets(c2) + 1) = scount(targets(c2) + 1) + 1
+        m = m + 1
+        if (m > size(pair_k)) then
+          pair_k = [pair_k, pair_k]
+          pair_q = [pair_q, pair_q]
+        end if
+        pair_k(m) = k
+        pair_q(m) = targets(c2)
       end do
+    end do
+    scount = 0
+    do c2 = 1, m
+      scount(pair_q(c2) + 1) = scount(pair_q(c2) + 1) + 1
     end do
     fill(1) = 0
     do q = 1, nr
       fill(q + 1) = fill(q) + scount(q)
     end do
-    m = fill(nr + 1)
     allocate(send_of(max(1, m)))
-    do k = 1, n_own
-      call halo_targets(par, g, new_cell(k), me, targets, n_targets)
-      do c2 = 1, n_targets
-        fill(targets(c2) + 1) = fill(targets(c2) + 1) + 1
-        send_of(fill(targets(c2) + 1)) = k
-      end do
+    do c2 = 1, m
+      fill(pair_q(c2) + 1) = fill(pair_q(c2) + 1) + 1
+      send_of(fill(pair_q(c2) + 1)) = pair_k(c2)
     end do
     call ensure(par%sbuf, rec, m)
     do k = 1, m

@@ -13,7 +13,7 @@ module sph_transport
   implicit none
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
-            transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
+            transport_bcast_int, transport_bcast_text, transport_built_with_mpi
   public :: transport_seconds, transport_sum_disjoint
 
   !> One communicator: its Fortran handle, this process's rank and the number of ranks.
@@ -74,25 +74,7 @@ contains
     transport_seconds(1) = transport_seconds(1) + (MPI_Wtime() - t0)
   end subroutine transport_sum_int64
 
-  !> True on every rank where flag is true on some rank.
-  logical function transport_any(t, flag) result(any_flag)
-    type(transport_t), intent(in) :: t
-    logical, intent(in) :: flag
-    any_flag = flag
-    if (t%nranks > 1) call MPI_Allreduce(flag, any_flag, 1, MPI_LOGICAL, MPI_LOR, comm_of(t))
-  end function transport_any
 
-  !> Everyone's value: all(r + 1) = value on rank r.
-  subroutine transport_allgather_int(t, value, all)
-    type(transport_t), intent(in) :: t
-    integer, intent(in) :: value
-    integer, intent(out) :: all(:)
-    if (t%nranks > 1) then
-      call MPI_Allgather(value, 1, MPI_INTEGER, all, 1, MPI_INTEGER, comm_of(t))
-    else
-      all(1) = value
-    end if
-  end subroutine transport_allgather_int
 
   !> Rank root's values everywhere.
   subroutine transport_bcast_int(t, a, root)

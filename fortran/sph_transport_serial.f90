@@ -7,7 +7,7 @@ module sph_transport
   implicit none
   private
   public :: transport_t, transport_open, transport_max, transport_sum_int64, transport_alltoallv, &
-            transport_allgather_int, transport_bcast_int, transport_bcast_text, transport_any, transport_built_with_mpi
+            transport_bcast_int, transport_bcast_text, transport_built_with_mpi
   public :: transport_seconds, transport_sum_disjoint
 
   type transport_t
@@ -39,18 +39,7 @@ contains
     integer(int64), intent(inout) :: a(:)
   end subroutine transport_sum_int64
 
-  logical function transport_any(t, flag) result(any_flag)
-    type(transport_t), intent(in) :: t
-    logical, intent(in) :: flag
-    any_flag = flag
-  end function transport_any
 
-  subroutine transport_allgather_int(t, value, all)
-    type(transport_t), intent(in) :: t
-    integer, intent(in) :: value
-    integer, intent(out) :: all(:)
-    all(1) = value
-  end subroutine transport_allgather_int
 
   subroutine transport_bcast_int(t, a, root)
     type(transport_t), intent(in) :: t
