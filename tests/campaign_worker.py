@@ -142,7 +142,8 @@ def run_child(job: dict) -> None:
     _install_hooks(job.get("kill_point"), job.get("counts"))
     case.make_figures = _no_figures
     signal.pthread_sigmask(signal.SIG_UNBLOCK, STOPS)
-    sys.exit(case.main(job["argv"]))
+    sys.argv = ["sphysics_rough.case"] + list(job["argv"])   # as the program (its exit handling too)
+    sys.exit(case.main())
 
 
 # -- verification --------------------------------------------------------------------------------

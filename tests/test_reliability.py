@@ -985,6 +985,24 @@ def test_ctrl_c_outside_the_run_is_one_line_and_exit_130(monkeypatch, capsys):
     assert err.strip().count("\n") == 0 and "interrupted outside the run" in err
 
 
+@pytest.mark.parametrize("entry", ["sphysics_rough.case", "sphysics_rough.command"])
+def test_ctrl_c_while_the_program_shuts_down_is_silent(entry):
+    """Ctrl-C after the command's work is done (the interpreter shutting down: a finished run's
+    last moment) prints nothing and keeps the exit code: as the program, the entries ignore it
+    from their end on. (A library call of main() leaves the caller's Ctrl-C alone.)"""
+    import subprocess
+    code = ("import os, signal, sys, time, importlib\n"
+            f"m = importlib.import_module({entry!r})\n"
+            "sys.argv = ['x', '--version'] if m.__name__.endswith('command') else ['x', '--list']\n"
+            "status = m.main()\n"
+            "os.kill(os.getpid(), signal.SIGINT); time.sleep(0.2)\n"
+            "lib = m.main(['--version'] if m.__name__.endswith('command') else ['--list'])\n"
+            "sys.exit(status)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and "Traceback" not in done.stderr and "KeyboardInterrupt" not in done.stderr, \
+        done.stderr
+
+
 def test_a_full_disk_in_the_export_after_the_run_is_one_line(monkeypatch, tmp_path, capsys):
     """The ParaView export that follows a finished run fails (ENOSPC): exit 1, one line naming the
     folder, the run's files complete."""

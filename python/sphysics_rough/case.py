@@ -187,8 +187,15 @@ def main(argv: list[str] | None = None) -> int:
     """The command line; an unexpected internal error is one line (exit code 1) unless --debug
     or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback. Under mpirun (or srun) with several ranks
     the run is split over them (docs/parallel.md)."""
+    as_program = argv is None
+    try:
+        return _main_on_ranks(sys.argv[1:] if argv is None else list(argv))
+    finally:
+        cli.ignore_interrupts_at_exit(as_program)
+
+
+def _main_on_ranks(argv: list[str]) -> int:
     global _RANKS
-    argv = sys.argv[1:] if argv is None else list(argv)
     debug = "--debug" in argv or os.environ.get("SPHYSICS_ROUGH_DEBUG", "") not in ("", "0")
     if launched_ranks() > 1 and _RANKS is None:
         try:
@@ -200,7 +207,7 @@ def main(argv: list[str] | None = None) -> int:
         if _RANKS.rank != 0:   # the other ranks: no messages, no files of their own
             sys.stdout = open(os.devnull, "w")
         try:
-            status = main(argv)
+            status = _main_on_ranks(argv)
         except BaseException:
             # an error on one rank must not leave the others waiting in a collective
             if not _RANKS.told:

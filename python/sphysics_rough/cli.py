@@ -9,11 +9,20 @@ from __future__ import annotations
 
 import argparse
 import math
+import signal
 
 try:
     import tomllib
 except ModuleNotFoundError:   # Python 3.10
     import tomli as tomllib
+
+
+def ignore_interrupts_at_exit(as_program: bool) -> None:
+    """Called as a command's work ends: a Ctrl-C that lands while the interpreter shuts down
+    (nothing left to interrupt) would print an "Exception ignored ... KeyboardInterrupt"
+    traceback after a finished run; as the program (not a library call) it is ignored from here."""
+    if as_program:
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def version_text() -> str:

@@ -73,7 +73,16 @@ def unknown_word(word: str) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+    as_program = argv is None
+    try:
+        return _dispatch(sys.argv[1:] if argv is None else list(argv))
+    finally:
+        if as_program:
+            from .cli import ignore_interrupts_at_exit
+            ignore_interrupts_at_exit(True)
+
+
+def _dispatch(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print(usage())
         return 0
