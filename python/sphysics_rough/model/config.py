@@ -84,6 +84,12 @@ def _rule(meta) -> str:
     return f"in {left}{lo_s}, {hi_s}{right}"
 
 
+def rule_text(meta: dict) -> str:
+    """The allowed values of a field (its metadata) in words, as the error messages give them:
+    "in [0, 10]", "in (0, 1000]", "one of 'cubic', 'wendland'"."""
+    return _rule(meta)
+
+
 def _check_value(name: str, value, meta) -> None:
     rule = _rule(meta)
     if meta["choices"] is not None:
@@ -206,7 +212,7 @@ class PhysicsConfig(_Section):
     sps_canopy: float = _field(0.0, lo=0.0, hi=10.0, doc="modified SPS: mixing length in the roughness layer, in "
                                "kappa (z_crest - z_datum) (Nikora et al. 2004); 0: none below the datum")
     sps_canopy_depth: float = _field(0.5, lo=0.0, hi=2.0, doc="modified SPS: how deep below the crest the roughness "
-                                     "layer's mixing length reaches [sphere diameters]")
+                                     "layer's mixing length reaches [D] (in sphere diameters)")
     sps_side_walls: bool = _field(True, doc="modified SPS in 3D: the mixing length is at most kappa x the distance "
                                             "to the nearer side wall (docs/three-d.md)")
     tensile_correction: bool = _field(False, doc="Monaghan (2000) tensile correction, W(dx); the sphysics-2.2 "
@@ -236,7 +242,7 @@ class TimeConfig(_Section):
     mls_every: int = _core_field("time.mls_every", 0)
     verlet_euler_every: int = _core_field("time.verlet_euler_every", 40)
     verlet_sync: bool = _core_field("time.verlet_sync", False)
-    checkpoint_every: float = _field(300.0, lo=0.0, hi=1e6, doc="wall seconds between checkpoints "
+    checkpoint_every: float = _field(300.0, lo=0.0, hi=1e6, doc="wall-clock seconds between checkpoints [s] "
                                      "of a run with an output folder (0: at every output)")
 
 
@@ -250,7 +256,7 @@ class BedConfig(_Section):
                        "layer; spheres: resolved spheres; spheres+drag: both")
     sphere_diameter: float = _field(0.025, lo=1e-4, hi=1.0, doc="D [m]")
     layers: int = _field(2, lo=2, hi=2, doc="sphere layers (the flume has 2)")
-    datum_below_crest: float = _field(0.25, lo=0.0, hi=1.0, doc="zero datum below the crest, in D")
+    datum_below_crest: float = _field(0.25, lo=0.0, hi=1.0, doc="zero datum below the crest [D] (in sphere diameters)")
     drag_cd: float = _core_field("bed.drag_cd", 0.76)
     drag_fraction: float = _field(1.0, lo=0.0, hi=1.0, doc="share of the packing's frontal area in the drag")
     wall_drag_cd: float = _core_field("bed.wall_drag_cd", 0.0)
@@ -266,7 +272,7 @@ class FlowConfig(_Section):
 
     _section = "flow"
     initial: str = _field("log_law", choices=INITIAL, doc="rest, or the rough log law with u_star, ks")
-    u_star: float = _field(0.0, lo=0.0, hi=1.0, doc="shear velocity for the initial profile; 0: sqrt(g h S)")
+    u_star: float = _field(0.0, lo=0.0, hi=1.0, doc="shear velocity for the initial profile [m/s]; 0: sqrt(g h S)")
     ks: float = _field(0.022, lo=1e-5, hi=1.0, doc="equivalent roughness for the initial profile [m]")
     measured_u: float = _field(0.0, lo=0.0, hi=10.0, doc="reported bulk velocity U [m/s] (Table 3.1)")
     measured_u_star: float = _field(0.0, lo=0.0, hi=1.0, doc="reported u* [m/s]")
@@ -777,6 +783,17 @@ def check_overrides_apply(gtype, dim, keys) -> None:
         if name and types and gtype not in types and (section, name) not in _ANY_GEOMETRY:
             raise ConfigError(f"{key}: [{section}] applies only to geometry.type = "
                              f"{' or '.join(repr(t) for t in types)}, not {gtype!r}: remove it")
+
+
+def applies_to(section: str, name: str) -> tuple[tuple[str, ...], tuple[int, ...]]:
+    """The geometries and dimensions in which the case key ``section.name`` takes effect, as the
+    case-file check (_check_applicable) and the override check hold them: a key outside them is
+    refused. Top-level keys (``section`` "") apply everywhere."""
+    dims = (3,) if name in _ONLY_3D.get(section, ()) else (2, 3)
+    types = _ONLY_FOR.get((section, name))
+    if types is None and (section, name) not in _ANY_GEOMETRY:
+        types = _SECTIONS_ONLY_FOR.get(section)
+    return tuple(types or GEOMETRIES), dims
 
 
 def _check_applicable(data: dict) -> None:
