@@ -126,13 +126,18 @@ py.install_sources(
   'python/sphysics_rough/case.py',
   'python/sphysics_rough/cli.py',
   'python/sphysics_rough/command.py',
+  'python/sphysics_rough/describe.py',
   'python/sphysics_rough/errors.py',
   'python/sphysics_rough/version.py',
+  'docs/reference/case.schema.json',   # the JSON Schema of a case file, for editors (tools/gen_case_reference.py)
   subdir: 'sphysics_rough')
 
 py.install_sources(
   'python/sphysics_rough/model/__init__.py',
   'python/sphysics_rough/model/axes.py',
+  'python/sphysics_rough/model/case_json_schema.py',
+  'python/sphysics_rough/model/case_keys.py',
+  'python/sphysics_rough/model/case_keys_page.py',
   'python/sphysics_rough/model/cases.py',
   'python/sphysics_rough/model/config.py',
   'python/sphysics_rough/model/constants.py',

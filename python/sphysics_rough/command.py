@@ -11,6 +11,7 @@ with a subcommand per job. Each subcommand is its module's own command line, so
     sphysics-rough report RUN       instrument figures and the measured-vs-simulated table
     sphysics-rough export RUN       XDMF / VTK for ParaView
     sphysics-rough warmstarts       the packaged developed states (--warm-start)
+    sphysics-rough describe [KEY]   the case keys: type, unit, default, range, meaning
 
 A first word that is neither a subcommand, an option, a packaged case nor a case file (a typo:
 ``swep``) is answered with the nearest names, exit status 2, instead of being run as a case.
@@ -37,6 +38,7 @@ SUBCOMMANDS = {
     "report": ("instruments.report", "instrument figures and the measured-vs-simulated table of a run"),
     "export": ("core.export", "write a run's snapshots for ParaView/VisIt (XDMF, VTK)"),
     "warmstarts": ("model.warmstart", "list the packaged developed states that --warm-start starts from"),
+    "describe": ("describe", "what a case key means: type, unit, default, range (--json-schema: for editors)"),
 }
 
 
