@@ -170,6 +170,7 @@ py.install_sources(
   'python/sphysics_rough/instruments/metrics.py',
   'python/sphysics_rough/instruments/plotting.py',
   'python/sphysics_rough/instruments/reference.py',
+  'python/sphysics_rough/instruments/run_folder.py',
   'python/sphysics_rough/instruments/report.py',
   'python/sphysics_rough/instruments/uniform_flow.py',
   subdir: 'sphysics_rough/instruments')

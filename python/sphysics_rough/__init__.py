@@ -22,9 +22,14 @@ _PUBLIC = {
     "ConfigError": ".errors", "DensityOutOfWindow": ".errors", "NonFiniteState": ".errors",
     "ParticleLeftDomain": ".errors", "SimulationError": ".errors", "TimeStepCollapse": ".errors",
     "Simulation": ".core.simulation",
+    "load_case": ".model.cases", "available_cases": ".model.cases",
+    "Run": ".instruments.run_folder",
+    "read_snapshot": ".core.io", "read_diagnostics": ".core.io", "list_snapshots": ".core.io",
+    "read_probes": ".core.probes",
 }
 
-__all__ = ["CaseConfig", "Simulation", "ConfigError", "SimulationError", "NonFiniteState", "DensityOutOfWindow",
+__all__ = ["load_case", "available_cases", "CaseConfig", "Simulation", "Run", "read_snapshot", "read_diagnostics",
+           "list_snapshots", "read_probes", "ConfigError", "SimulationError", "NonFiniteState", "DensityOutOfWindow",
            "ParticleLeftDomain", "TimeStepCollapse", "kernel_eval", "max_threads", "set_num_threads", "__version__"]
 
 
@@ -49,3 +54,7 @@ if TYPE_CHECKING:   # the same names, for type checkers and editors
     from .errors import (ConfigError, DensityOutOfWindow, NonFiniteState, ParticleLeftDomain,  # noqa: F401
                          SimulationError, TimeStepCollapse)
     from .core.simulation import Simulation  # noqa: F401
+    from .model.cases import available_cases, load_case  # noqa: F401
+    from .instruments.run_folder import Run  # noqa: F401
+    from .core.io import list_snapshots, read_diagnostics, read_snapshot  # noqa: F401
+    from .core.probes import read_probes  # noqa: F401
