@@ -104,6 +104,36 @@ def test_rerunning_the_sweep_does_no_work(local_sweep):
     assert {p: p.stat().st_mtime_ns for p in (out / "runs").rglob("*") if p.is_file()} == stamps
 
 
+def test_rows_record_the_code_and_a_rerun_on_changed_code_says_so(local_sweep, tmp_path, capsys):
+    from sphysics_rough.studies import engine
+    src, frame = local_sweep
+    here = engine.code_version()
+    assert (frame.version == here["version"]).all() and (frame.commit == here["commit"]).all()
+    out = tmp_path / "cd"
+    shutil.copytree(src, out)
+    runs = sorted((out / "runs").iterdir())
+    older = json.loads((runs[0] / "result.json").read_text())
+    older.update(version="0.0.9", commit="0123456789ab")           # a run made by an earlier release
+    (runs[0] / "result.json").write_text(json.dumps(older))
+    before = json.loads((runs[1] / "result.json").read_text())
+    del before["version"], before["commit"]                         # one from before rows held the code
+    (runs[1] / "result.json").write_text(json.dumps(before))
+    capsys.readouterr()
+    again = sweep("condition8", {"bed.drag_cd": CDS}, out=out, workers=1, progress=False, figures=False, **TINY)
+    err = capsys.readouterr().err
+    assert again.attrs["submitted"] == 0 and again.attrs["other_code"] == 2
+    line = [ln for ln in err.splitlines() if "other code" in ln]
+    assert len(line) == 1 and "2 recorded run(s)" in line[0] and "sphysics_rough 0.0.9 at 0123456789ab" in line[0]
+    assert "before versions were recorded" in line[0] and "--rerun-changed" in line[0]
+    assert set(again.version) == {here["version"], "0.0.9", ""}
+    # asked to, the sweep runs those two again with this code
+    fresh = sweep("condition8", {"bed.drag_cd": CDS}, out=out, workers=1, progress=False, figures=False,
+                  rerun_changed=True, **TINY)
+    assert fresh.attrs["submitted"] == 2 and fresh.attrs["other_code"] == 0
+    assert (fresh.version == here["version"]).all() and (fresh.status == "ok").all()
+    assert np.allclose(fresh.bulk_u, frame.bulk_u, rtol=1e-12)   # the same code, the same answers
+
+
 def test_invalid_and_diverging_runs_are_failed_rows_and_the_others_succeed(local_sweep, tmp_path):
     out = tmp_path / "cd"
     shutil.copytree(local_sweep[0], out)

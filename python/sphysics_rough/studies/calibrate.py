@@ -132,7 +132,7 @@ def calibrate(conditions: Sequence[int] = DEFAULT_CALIBRATION, param: str = "bed
               preset: str | None = None, dim: int | None = None, until: float | None = None,
               output_every: float | None = None, threads: int = 1, workers: int | None = None,
               scheduler: str | None = None, client=None, retry_failed: bool = False,
-              progress: bool = True) -> dict:
+              progress: bool = True, rerun_changed: bool = False) -> dict:
     """Chooses ``param`` on [lo, hi] minimising the RMS of ``metric`` over ``conditions``, then
     runs ``predict`` (default: the other usable conditions) with it. Runs execute on ``client``,
     else as in :func:`sphysics_rough.studies.sweep.sweep`. Returns a dict with the choice, the objective
@@ -150,7 +150,7 @@ def calibrate(conditions: Sequence[int] = DEFAULT_CALIBRATION, param: str = "bed
     out = Path(out)
     common = dict(fixed=fixed, out=out, quick=quick, preset=preset, dim=dim, until=until,
                   output_every=output_every, threads=threads, retry_failed=retry_failed,
-                  progress=progress, figures=False)
+                  rerun_changed=rerun_changed, progress=progress, figures=False)
     tables: list[pd.DataFrame] = []
     with (contextlib.nullcontext(client) if client is not None else dask_client(scheduler, workers, threads)) \
             as client:
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
             out=args.out or Path("runs/calibration"), fixed=fixed, quick=bool(args.quick), preset=args.preset,
             dim=args.dim, until=args.until, output_every=args.output_every, threads=args.threads or 1,
             workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
-            progress=not args.no_progress)
+            rerun_changed=args.rerun_changed, progress=not args.no_progress)
     except ValueError as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

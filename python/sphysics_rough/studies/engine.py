@@ -33,6 +33,7 @@ import pandas as pd
 from ..core import io
 from ..instruments import metrics
 from ..model.config import CaseConfig
+from ..version import __version__, commit
 
 NAN = float("nan")
 RESULT_FILE = "result.json"
@@ -75,7 +76,40 @@ def empty_row(job: Job, error: str = "", error_type: str = "") -> dict:
            "simulated_s": 0.0, "until": job.until, "particle_steps_per_s": NAN, "peak_rss_mb": NAN}
     row.update(dict.fromkeys(metrics.metric_columns(), NAN))
     row["metric_errors"] = ""
+    row.update(code_version())
     return row
+
+
+def code_version() -> dict:
+    """The code that makes a result row: the package version and the git commit of its source
+    ("" from an installed wheel), recorded in every row."""
+    return {"version": __version__, "commit": commit()}
+
+
+def _code_label(row: dict) -> str:
+    if "version" not in row:
+        return "code from before versions were recorded"
+    return f"sphysics_rough {row['version']}" + (f" at {row['commit']}" if row.get("commit") else "")
+
+
+def same_code(row: dict) -> bool:
+    """Whether a recorded row was made by this code (the same version and commit)."""
+    here = code_version()
+    return row.get("version") == here["version"] and (row.get("commit") or "") == here["commit"]
+
+
+def code_change_note(rows: Iterable[dict]) -> str:
+    """One line on the recorded rows that other code made ("" where none): how many, by which
+    version and commit, against this code's."""
+    other: dict[str, int] = {}
+    for row in rows:
+        if not same_code(row):
+            other[_code_label(row)] = other.get(_code_label(row), 0) + 1
+    if not other:
+        return ""
+    made = "; ".join(f"{n} by {label}" for label, n in other.items())
+    return (f"{sum(other.values())} recorded run(s) were made by other code ({made}), not by this code "
+            f"({_code_label(code_version())}): their rows are kept as they are")
 
 
 def read_result(run_dir: str | Path | None) -> dict | None:
@@ -507,7 +541,8 @@ def main(argv: list[str] | None = None) -> int:
 
 
 __all__ = ["Job", "run_job", "run_study", "InlineExecutor", "SubprocessExecutor", "DaskExecutor", "dask_client",
-           "available_cores", "read_result", "recorded", "write_result", "empty_row", "RESULT_FILE"]
+           "available_cores", "read_result", "recorded", "write_result", "empty_row", "RESULT_FILE",
+           "code_version", "same_code", "code_change_note"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -14,6 +14,9 @@ diagnostics, result.json). A re-run skips every run whose result.json is there: 
 always, failed ones unless ``retry_failed``; a run killed midway goes on from the checkpoint it
 left (every time.checkpoint_every wall seconds). A run that fails (SimulationError, a value out of
 range, a crashed worker) is a row with status "failed" and its error message; the others go on.
+Every row records the code that made it (package ``version`` and git ``commit``): a re-run after
+the code changed keeps the recorded rows and says how many other code made
+(``--rerun-changed``: runs them again).
 
 Runs execute as Dask tasks: on a LocalCluster of worker *processes* (the Fortran core holds
 state, so one run per process at a time) sized so that workers x OpenMP threads per run = cores,
@@ -25,7 +28,8 @@ from initial states that differ by 1e-9 m/s (``flow.realisation``), and adds
 ``OUT/TABLE_ensemble.parquet|csv`` (mean, sd and standard error of each metric per point).
 
 Outputs: ``OUT/TABLE.parquet`` and ``OUT/TABLE.csv`` (one row per run: parameters, hash, status,
-error, wall time, particle-steps/s and the metrics of :mod:`sphysics_rough.instruments.metrics`), rewritten
+error, wall time, particle-steps/s, the metrics of :mod:`sphysics_rough.instruments.metrics`, version and
+commit), rewritten
 atomically after every finished run, and ``OUT/figures/METRIC_vs_PARAM.png|pdf``.
 """
 from __future__ import annotations
@@ -221,7 +225,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
           threads: int = 1, workers: int | None = None, scheduler: str | None = None, client=None,
           retry_failed: bool = False, average_fraction: float = 0.5, table: str = "results",
           figures: bool = True, progress: bool = True, members: int | None = None,
-          refresh_metrics: bool = False, ranks: int = 1) -> pd.DataFrame:
+          refresh_metrics: bool = False, ranks: int = 1, rerun_changed: bool = False) -> pd.DataFrame:
     """Runs every combination of ``grid`` over ``case`` and returns the results table (one row
     per run, in grid order; also written to OUT/TABLE.parquet and .csv).
 
@@ -238,7 +242,11 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     N-1: round-off-sized perturbations of the initial velocity, which a turbulent flow grows into
     different realisations); the table then also has OUT/TABLE_ensemble.parquet|csv (mean,
     standard deviation and standard error of every metric over the members of each point, see
-    :func:`ensemble_frame`) and the figures show the members' mean +- one standard deviation."""
+    :func:`ensemble_frame`) and the figures show the members' mean +- one standard deviation.
+
+    Every row records the code that made it (``version``, ``commit``). A recorded row that other
+    code made is kept, and the sweep says so (one line on stderr, ``attrs["other_code"]`` its
+    count), unless ``rerun_changed``: then such runs are run again with this code."""
     if not (0.0 <= average_fraction < 1.0):
         raise ValueError(f"average_fraction = {average_fraction!r} is out of range: must be in [0, 1)")
     if threads < 1:
@@ -282,8 +290,12 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
             io.write_json(Path(job.run_dir) / "case.json", r.config, indent=1)
     rows: dict[str, dict] = {}
     # a recorded row stands if it succeeded, or failed and the sweep does not retry failures
-    accepted = (lambda job, row: row.get("status") == "ok" or not retry_failed)
+    accepted = (lambda job, row: (row.get("status") == "ok" or not retry_failed)
+                and (not rerun_changed or studies.same_code(row)))
     done_before = studies.recorded(jobs, accepted)
+    other_code = studies.code_change_note(done_before.values())
+    if other_code:
+        print(f"sweep: {other_code} (--rerun-changed runs them again)", file=sys.stderr, flush=True)
     if refresh_metrics:
         done_before = {k: studies.refresh_metrics(jobs[k], row) for k, row in done_before.items()}
     todo = {job.hash for k, job in enumerate(jobs) if k not in done_before}
@@ -310,6 +322,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
                       done=accepted, on_row=on_row, progress=progress)
     frame = write_table()
     frame.attrs["submitted"] = sum(1 for job in jobs if job.hash in todo and not job.error)
+    frame.attrs["other_code"] = sum(1 for row in done_before.values() if not studies.same_code(row))
     if MEMBER_AXIS in param_names:
         write_table_files(ensemble_frame(frame, param_names), out / f"{table}_ensemble")
     if figures:
@@ -331,6 +344,7 @@ def results_frame(runs: list[Run], rows: dict, param_names: list[str], run_dir_r
         for c in metric_cols:
             rec[c] = res.get(c, NAN)
         rec["metric_errors"] = res.get("metric_errors", "")
+        rec["version"], rec["commit"] = res.get("version", ""), res.get("commit", "")   # the code that ran it
         rec["run_dir"] = str(run_dir_root / r.hash)
         records.append(rec)
     frame = pd.DataFrame.from_records(records)
@@ -486,6 +500,8 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="submit to the Dask cluster at ADDRESS (e.g. tcp://host:8786) instead of a LocalCluster")
     ap.add_argument("--retry-failed", action="store_true", help="run again the runs recorded as failed")
+    ap.add_argument("--rerun-changed", action="store_true",
+                    help="run again the recorded runs that another code version (version or commit) made")
     ap.add_argument("--no-progress", action="store_true", help="no progress lines")
     return ap
 
@@ -543,7 +559,7 @@ def main(argv: list[str] | None = None) -> int:
                       threads=args.threads or spec.get("threads", 1),
                       workers=args.workers or spec.get("workers"),
                       scheduler=args.scheduler or spec.get("scheduler"), retry_failed=args.retry_failed,
-                      refresh_metrics=args.refresh_metrics,
+                      refresh_metrics=args.refresh_metrics, rerun_changed=args.rerun_changed,
                       average_fraction=(args.average_fraction if args.average_fraction is not None
                                         else spec.get("average_fraction", 0.5)),
                       table=args.table, figures=not args.no_figures, progress=not args.no_progress,
