@@ -225,7 +225,7 @@ def test_sweep_values_split_like_a_toml_array():
 
 
 @pytest.mark.parametrize("module", ["case", "instruments.report", "core.export", "studies.sweep", "studies.calibrate",
-                                    "studies.tradeoff", "studies.stability"])
+                                    "studies.tradeoff", "studies.stability", "describe"])
 def test_every_entry_point_has_version(module, capsys):
     mod = __import__(f"sphysics_rough.{module}", fromlist=["main"])
     with pytest.raises(SystemExit) as exc:
@@ -252,7 +252,8 @@ def test_resume_without_the_case_name(tmp_path, capsys):
 
 
 def test_tools_parse_their_arguments():
-    for tool in ("make_condition_cases.py", "make_regression_data.py", "condition_table.py", "gen_specialisations.py"):
+    for tool in ("make_condition_cases.py", "make_regression_data.py", "condition_table.py", "gen_specialisations.py",
+                 "gen_case_reference.py"):
         proc = subprocess.run([sys.executable, f"tools/{tool}", "--help"], capture_output=True, text=True,
                               cwd=os.path.dirname(os.path.dirname(__file__)), timeout=60)
         assert proc.returncode == 0 and proc.stdout.startswith("usage:"), (tool, proc.stderr[-300:])

@@ -14,6 +14,7 @@ import argparse
 import os
 import sys
 
+from . import cli
 from .model import case_keys
 from .model.case_json_schema import schema_text
 
@@ -52,6 +53,7 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str] | None) -> int:
     ap = argparse.ArgumentParser(prog=PROG, description="What a case key means: type, unit, default, allowed "
                                  "values and the geometries it applies to (from the schema).")
+    cli.add_version(ap)
     ap.add_argument("key", nargs="?", help="a dotted key (geometry.dx), a section (bed) or nothing: all keys")
     ap.add_argument("--json-schema", action="store_true", help="print the JSON Schema of a case file and exit")
     args = ap.parse_args(argv)
