@@ -24,7 +24,7 @@ module sph_parallel
   use sph_transport, only: transport_t, transport_open, transport_max, transport_alltoallv, transport_built_with_mpi, &
                            transport_sum_disjoint
   use sph_particles, only: particles_t, particles_alloc, particles_pack, particles_unpack, particles_record_size, &
-                           kind_fluid
+                           kind_fluid, neighbour_record_size, neighbour_pack, neighbour_unpack
   use sph_neighbours, only: grid_t, grid_update, grid_cell_coords, grid_resize, grid_max_displacement2, &
                             grid_restore_list
   use sph_timers, only: wall_seconds
@@ -32,9 +32,11 @@ module sph_parallel
   implicit none
   private
   public :: parallel_t, parallel_start, parallel_grid_update, parallel_refresh, parallel_owned_count, parallel_owner_of
-  public :: refresh_all, refresh_vel_visc
+  public :: refresh_all, refresh_vel_visc, refresh_neighbours
 
-  integer, parameter :: refresh_all = 0, refresh_vel_visc = 1
+  !> what a refresh sends: the whole record (before probe samples), what a neighbour's pair terms
+  !> read (neighbour_pack: the force evaluations and filters), the wall velocities
+  integer, parameter :: refresh_all = 0, refresh_vel_visc = 1, refresh_neighbours = 2
   !> relative cost of a wall particle against a fluid one in the first column balance (walls list
   !> fluid only); later balances count list entries, plus particle_cost per particle
   real(wp), parameter :: wall_weight = 0.25_wp, particle_cost = 8.0_wp
@@ -56,6 +58,7 @@ module sph_parallel
     integer, allocatable :: send_idx(:), send_ptr(:), recv_idx(:), recv_ptr(:)
     real(wp), allocatable :: sbuf(:, :), rbuf(:, :)   !< message buffers of whole records
     real(wp), allocatable :: vbuf_s(:, :), vbuf_r(:, :) !< and of the wall velocities
+    real(wp), allocatable :: nbuf_s(:, :), nbuf_r(:, :) !< and of the neighbour records (neighbour_pack)
     integer :: rebuilds = 0
     integer :: depth = 1                 !< halo columns on either side
     !> rebalance where the slabs' costs differ by more than this fraction (0: never)
@@ -521,7 +524,7 @@ contains
       call transport_max(par%t, d2)
       ! the one-process test (sph_neighbours grid_update), on the global maximum
       if (d2(1) < (0.49_wp * g%skin)**2) then
-        call parallel_refresh(par, p, refresh_all)
+        call parallel_refresh(par, p, refresh_neighbours)
         return
       end if
     end if
@@ -529,7 +532,8 @@ contains
   end subroutine parallel_grid_update
 
   !> Copies the owners' current values into the halo copies (what = refresh_all: the whole
-  !> record; refresh_vel_visc: the wall velocities only).
+  !> record; refresh_neighbours: what a neighbour is read for; refresh_vel_visc: the wall
+  !> velocities only).
   subroutine parallel_refresh(par, p, what)
     type(parallel_t), intent(inout) :: par
     type(particles_t), intent(inout) :: p
@@ -537,8 +541,16 @@ contains
     integer :: nr, q, k, m, rec, rcount(par%t%nranks), scount(par%t%nranks)
     nr = par%t%nranks
     if (nr == 1) return
-    rec = particles_record_size(p%dim)
-    if (what == refresh_vel_visc) rec = p%dim
+    select case (what)
+    case (refresh_all)
+      rec = particles_record_size(p%dim)
+    case (refresh_neighbours)
+      rec = neighbour_record_size(p%dim)
+    case (refresh_vel_visc)
+      rec = p%dim
+    case default
+      error stop 'parallel_refresh: unknown refresh kind'
+    end select
     m = par%send_ptr(nr + 1)
     do q = 1, nr
       scount(q) = par%send_ptr(q + 1) - par%send_ptr(q)
@@ -551,6 +563,15 @@ contains
       call transport_alltoallv(par%t, rec, par%vbuf_s, scount, par%vbuf_r, rcount)
       do k = 1, par%recv_ptr(nr + 1)
         p%vel_visc(:, par%recv_idx(k)) = par%vbuf_r(:, k)
+      end do
+    else if (what == refresh_neighbours) then
+      call ensure(par%nbuf_s, rec, m)
+      do k = 1, m
+        call neighbour_pack(p, par%send_idx(k), par%nbuf_s(:, k))
+      end do
+      call transport_alltoallv(par%t, rec, par%nbuf_s, scount, par%nbuf_r, rcount)
+      do k = 1, par%recv_ptr(nr + 1)
+        call neighbour_unpack(p, par%recv_idx(k), par%nbuf_r(:, k))
       end do
     else
       call ensure(par%sbuf, rec, m)

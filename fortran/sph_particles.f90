@@ -9,6 +9,7 @@ module sph_particles
   private
   public :: particles_t, particles_alloc, particles_permute
   public :: particles_record_size, particles_pack, particles_unpack
+  public :: neighbour_record_size, neighbour_pack, neighbour_unpack
   public :: kind_fluid, kind_boundary
   public :: pair_fields_of, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau, pf_strain
 
@@ -283,5 +284,54 @@ contains
     p%kind(i) = nint(rec(k + 1)); p%id(i) = nint(rec(k + 2)); k = k + 2
     p%shift(:, i) = rec(k + 1:k + 2 * d + 1)
   end subroutine particles_unpack
+
+  !> Length of the record a halo copy needs between rebuilds (neighbour_pack).
+  pure integer function neighbour_record_size(dim) result(m)
+    integer, intent(in) :: dim
+    m = 2 * dim + 3 * dim * dim + 5
+  end function neighbour_record_size
+
+  !> What a halo copy must hold as the neighbour of an owned particle, for the refresh at the
+  !> start of a force evaluation and before the density filters (sph_parallel): what the pair
+  !> loops read of a neighbour (position, velocity, density, P/rho^2, sound speed, eddy viscosity,
+  !> the SPS stresses) and what its per-particle set-up before them derives those from (pressure
+  !> for the pressure split, the velocity gradient for the strain rate the modified SPS averages);
+  !> mass, kind and id never change. The rest of a copy's record (start-of-step state, rates) is its owner's
+  !> business: a copy has no list, its own integration is discarded, and a rebuild sends the whole
+  !> record (particles_pack). The wall velocities follow separately (after they are computed).
+  pure subroutine neighbour_pack(p, i, rec)
+    type(particles_t), intent(in) :: p
+    integer, intent(in) :: i
+    real(wp), intent(out) :: rec(:)
+    integer :: d, dd, k
+    d = p%dim
+    dd = d * d
+    k = 0
+    rec(k + 1:k + d) = p%pos(:, i); k = k + d
+    rec(k + 1:k + d) = p%vel(:, i); k = k + d
+    rec(k + 1:k + dd) = p%vel_grad(:, i); k = k + dd
+    rec(k + 1:k + dd) = p%sps_tau(:, i); k = k + dd
+    rec(k + 1:k + dd) = p%sps_nl(:, i); k = k + dd
+    rec(k + 1) = p%nu_t(i); rec(k + 2) = p%rho(i); rec(k + 3) = p%press(i); rec(k + 4) = p%sound(i)
+    rec(k + 5) = p%p_over_rho2(i)
+  end subroutine neighbour_pack
+
+  !> The inverse of neighbour_pack.
+  pure subroutine neighbour_unpack(p, i, rec)
+    type(particles_t), intent(inout) :: p
+    integer, intent(in) :: i
+    real(wp), intent(in) :: rec(:)
+    integer :: d, dd, k
+    d = p%dim
+    dd = d * d
+    k = 0
+    p%pos(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel(:, i) = rec(k + 1:k + d); k = k + d
+    p%vel_grad(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%sps_tau(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%sps_nl(:, i) = rec(k + 1:k + dd); k = k + dd
+    p%nu_t(i) = rec(k + 1); p%rho(i) = rec(k + 2); p%press(i) = rec(k + 3); p%sound(i) = rec(k + 4)
+    p%p_over_rho2(i) = rec(k + 5)
+  end subroutine neighbour_unpack
 
 end module sph_particles

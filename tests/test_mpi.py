@@ -262,7 +262,7 @@ def test_sigterm_on_ranks_checkpoints_and_resumes_on_one_process(tmp_path):
     proc.send_signal(signal.SIGTERM)
     out, err = proc.communicate(timeout=120)
     assert proc.returncode != 0, "the run was not interrupted"
-    assert "run interrupted" in err and "--resume" in err, err[-2000:]
+    assert "run interrupted" in err and "--resume" in err, f"exit {proc.returncode}: {err[-2000:]!r} {out[-1000:]!r}"
     done = subprocess.run([sys.executable, "-m", "sphysics_rough.case", "--resume", str(cut), "--no-progress"],
                           env=ENV, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
