@@ -54,6 +54,14 @@ generated_src = custom_target('core_generated',
   command: [py, files('tools/gen_core.py'), '@INPUT0@', '@INPUT1@', '@INPUT2@', '@OUTDIR@', '@OUTPUT@'])
 options_src = generated_src[0]
 core_src += generated_src
+# the facts both languages share (diagnostics, error codes, probe kinds, constants): the module
+# sph_manifest from the core manifest that Python reads too (tools/gen_manifest.py)
+manifest_src = custom_target('core_manifest',
+  input: files('python/sphysics_rough/model/core_manifest.toml'),
+  output: 'sph_manifest.f90',
+  depend_files: files('tools/gen_manifest.py'),
+  command: [py, files('tools/gen_manifest.py'), '@INPUT@', '@OUTPUT@'])
+core_src += manifest_src
 
 fortran_flags = ['-fno-fast-math']
 # the pair pass writes a dozen component-major scratch columns whose distance the compiler knows
@@ -142,6 +150,8 @@ py.install_sources(
   'python/sphysics_rough/model/config.py',
   'python/sphysics_rough/model/constants.py',
   'python/sphysics_rough/model/core_options.toml',
+  'python/sphysics_rough/model/core_manifest.toml',
+  'python/sphysics_rough/model/core_manifest.py',
   'python/sphysics_rough/model/core_resolver.py',
   'python/sphysics_rough/model/core_schema.py',
   'python/sphysics_rough/model/geometry.py',

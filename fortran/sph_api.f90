@@ -13,6 +13,9 @@ module sph_api
   use sph_parallel, only: parallel_start, parallel_owned_count
   use sph_transport, only: transport_max, transport_built_with_mpi, transport_seconds
   use sph_exact_sum, only: fixed_kind, to_fixed, from_fixed, exact_sum_reduce
+  use sph_manifest, only: n_diagnostics, diag_mass, diag_kinetic_energy, diag_potential_energy, diag_momentum_x, &
+                          diag_momentum_y, diag_momentum_z, diag_max_speed, diag_rho_min, diag_rho_max, diag_n_fluid, &
+                          diag_boundary_mass, diag_max_acceleration
   !$ use omp_lib, only: omp_set_num_threads, omp_get_max_threads
   implicit none
   private
@@ -26,8 +29,6 @@ module sph_api
   public :: api_free_surface_divergence, api_phase_names
   public :: api_parallel_start, api_parallel_info, api_parallel_cells, api_update_grid, api_parallel_seconds
 
-  !> Number of entries written by api_diagnostics.
-  integer, parameter, public :: n_diagnostics = 12
 
 contains
 
@@ -157,6 +158,8 @@ contains
     character(len=512), intent(out) :: errmsg
     integer :: i, d
     real(wp) :: v2, extremes(4)
+    ! the exact sums: mass, kinetic and potential energy, momentum (dim), the boundary mass
+    integer, parameter :: sum_mass = 1, sum_kinetic = 2, sum_potential = 3, sum_momentum = 3, sum_boundary = 8
     integer(fixed_kind) :: sums(8)
 
     ierr = 0
@@ -166,42 +169,48 @@ contains
       return
     end if
     out(1:n_diagnostics) = 0.0_wp
-    out(8) = huge(1.0_wp)
-    out(9) = -huge(1.0_wp)
+    out(diag_rho_min) = huge(1.0_wp)
+    out(diag_rho_max) = -huge(1.0_wp)
     sums = 0
     associate (p => s%particles)
       do i = 1, p%n
         if (p%ghost(i) /= 0) cycle
         if (p%kind(i) /= kind_fluid) then
-          sums(8) = sums(8) + to_fixed(p%mass(i))
+          sums(sum_boundary) = sums(sum_boundary) + to_fixed(p%mass(i))
           cycle
         end if
         v2 = sum(p%vel(:, i)**2)
-        sums(1) = sums(1) + to_fixed(p%mass(i))
-        sums(2) = sums(2) + to_fixed(0.5_wp * p%mass(i) * v2)
-        sums(3) = sums(3) + to_fixed(-p%mass(i) * sum(s%opt%gravity(1:p%dim) * p%pos(:, i)))
+        sums(sum_mass) = sums(sum_mass) + to_fixed(p%mass(i))
+        sums(sum_kinetic) = sums(sum_kinetic) + to_fixed(0.5_wp * p%mass(i) * v2)
+        sums(sum_potential) = sums(sum_potential) + to_fixed(-p%mass(i) * sum(s%opt%gravity(1:p%dim) * p%pos(:, i)))
         do d = 1, p%dim
-          sums(3 + d) = sums(3 + d) + to_fixed(p%mass(i) * p%vel(d, i))
+          sums(sum_momentum + d) = sums(sum_momentum + d) + to_fixed(p%mass(i) * p%vel(d, i))
         end do
-        out(7) = max(out(7), sqrt(v2))
-        out(8) = min(out(8), p%rho(i))
-        out(9) = max(out(9), p%rho(i))
-        out(10) = out(10) + 1.0_wp
-        out(12) = max(out(12), sqrt(sum(p%acc(:, i)**2)))
+        out(diag_max_speed) = max(out(diag_max_speed), sqrt(v2))
+        out(diag_rho_min) = min(out(diag_rho_min), p%rho(i))
+        out(diag_rho_max) = max(out(diag_rho_max), p%rho(i))
+        out(diag_n_fluid) = out(diag_n_fluid) + 1.0_wp
+        out(diag_max_acceleration) = max(out(diag_max_acceleration), sqrt(sum(p%acc(:, i)**2)))
       end do
     end associate
     call exact_sum_reduce(s%par%t, size(sums), sums)
-    out(1:6) = from_fixed(sums(1:6))
-    out(11) = from_fixed(sums(8))
-    extremes = [out(7), -out(8), out(9), out(12)]
+    out(diag_mass) = from_fixed(sums(sum_mass))
+    out(diag_kinetic_energy) = from_fixed(sums(sum_kinetic))
+    out(diag_potential_energy) = from_fixed(sums(sum_potential))
+    out(diag_momentum_x) = from_fixed(sums(sum_momentum + 1))
+    out(diag_momentum_y) = from_fixed(sums(sum_momentum + 2))
+    out(diag_momentum_z) = from_fixed(sums(sum_momentum + 3))
+    out(diag_boundary_mass) = from_fixed(sums(sum_boundary))
+    extremes = [out(diag_max_speed), -out(diag_rho_min), out(diag_rho_max), out(diag_max_acceleration)]
     call transport_max(s%par%t, extremes)
-    out(7) = extremes(1); out(8) = -extremes(2); out(9) = extremes(3); out(12) = extremes(4)
-    v2 = out(10)
+    out(diag_max_speed) = extremes(1); out(diag_rho_min) = -extremes(2); out(diag_rho_max) = extremes(3)
+    out(diag_max_acceleration) = extremes(4)
+    v2 = out(diag_n_fluid)
     if (s%par%active) then
       ! the fluid count, exact as an integer sum
       sums(1) = int(v2, fixed_kind)
       call exact_sum_reduce(s%par%t, 1, sums(1:1))
-      out(10) = real(sums(1), wp)
+      out(diag_n_fluid) = real(sums(1), wp)
     end if
   end subroutine api_diagnostics
 

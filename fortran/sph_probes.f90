@@ -44,6 +44,8 @@
 module sph_probes
   use, intrinsic :: ieee_arithmetic, only: ieee_value, ieee_quiet_nan
   use sph_kinds, only: wp, max_dim, errmsg_len, pi
+  ! the probe codes (and names), from the core manifest
+  use sph_manifest, only: probe_velocity, probe_wave, probe_pressure, probe_kind_names
   use sph_options, only: options_t
   use sph_particles, only: particles_t, kind_fluid
   use sph_kernels, only: kernel_t, kernel_eval
@@ -56,7 +58,6 @@ module sph_probes
   public :: probe_velocity, probe_wave, probe_pressure, probe_coords, probe_values
 
   !> Probe kinds (sphysics_rough.probes.PROBE_KINDS declares the same codes).
-  integer, parameter :: probe_velocity = 1, probe_wave = 2, probe_pressure = 3
 
   !> Probe positions, sampling schedule, filter state and the buffer of samples not yet taken.
   type probes_t
@@ -360,7 +361,6 @@ contains
     real(wp), intent(in) :: xyz(:)
     integer, intent(out) :: ierr
     character(len=*), intent(inout) :: errmsg
-    character(len=*), parameter :: names(3) = [character(len=8) :: 'velocity', 'wave', 'pressure']
     integer :: k, d
     real(wp) :: x
     ierr = 0
@@ -369,7 +369,7 @@ contains
         x = xyz(max_dim * (k - 1) + d)
         if (opt%periodic(d) == 0 .and. .not. (x >= opt%domain_min(d) .and. x <= opt%domain_max(d))) then
           ! (the probe's index among those of its kind, as the case lists them)
-          ierr = 1; write (errmsg, '(a,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') trim(names(kinds(k))), &
+          ierr = 1; write (errmsg, '(a,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') trim(probe_kind_names(kinds(k))), &
             ' probe ', count(kinds(1:k - 1) == kinds(k)), ' coordinate ', d, ' = ', x, &
             ' lies outside the domain [', opt%domain_min(d), ', ', opt%domain_max(d), ']'
           return

@@ -54,6 +54,9 @@ module sph_solver
     integer :: step = 0            !< steps taken
     integer :: ready = 0           !< 1 after a successful solver_setup
     integer :: error_code = 0      !< ierr of the last advance (sph_kinds err_*; 0: it succeeded)
+    !> the original id of the particle that the last failed check names (-1: none; Python's
+    !> SimulationError.particle)
+    integer :: error_particle = -1
     type(probes_t) :: probes       !< virtual instruments (inactive unless a case defines them)
     type(parallel_t) :: par        !< the decomposition over MPI ranks (inactive in a one-process run)
     real(wp) :: phase_seconds(n_phases) = 0.0_wp  !< wall time per phase (sph_timers), summed over the run
@@ -540,12 +543,13 @@ contains
     character(len=errmsg_len), intent(out) :: errmsg
     integer :: i, d, worst, worst_axis
     real(wp) :: lo, hi, dev, worst_dev, v2, worst_rho, worst_pos, failed(1)
-    integer :: root, code(1)
+    integer :: root, code(2)
     logical :: bad_value
     character(len=8) :: kname
 
     ierr = 0
     errmsg = ''
+    s%error_particle = -1
     associate (p => s%particles, opt => s%opt)
       ! the common case, a healthy state, costs one parallel sweep of exact reductions; only a
       ! failed check searches (serially) for the particle to name
@@ -582,9 +586,10 @@ contains
           ! the lowest failing rank names its particle; every rank reports that message
           root = s%par%t%nranks - nint(failed(1))
           if (root == s%par%t%rank) call name_the_failure()
-          code(1) = ierr
+          code = [ierr, s%error_particle]
           call transport_bcast_int(s%par%t, code, root)
           ierr = code(1)
+          s%error_particle = code(2)
           call transport_bcast_text(s%par%t, errmsg, root)
           return
         end if
@@ -618,6 +623,7 @@ contains
       end do
       if (worst > 0) then
         ierr = err_nonfinite
+        s%error_particle = p%id(worst)
         write (errmsg, '(a,i0,a,es12.5,a,i0,a)') 'blow-up at step ', s%step, ', t = ', s%time, &
           ' s: particle ', p%id(worst), ' has a non-finite position, velocity or density (NaN or Inf)'
         return
@@ -637,6 +643,7 @@ contains
       end do
       if (worst > 0) then
         ierr = err_density
+        s%error_particle = p%id(worst)
         kname = 'fluid'
         if (p%kind(worst) == kind_boundary) kname = 'boundary'
         write (errmsg, '(a,i0,a,es12.5,a,i0,a,a,a,es12.5,a,es12.5,a,es12.5,a)') 'blow-up at step ', s%step, &
@@ -662,6 +669,7 @@ contains
       end do
       if (worst > 0) then
         ierr = err_domain
+        s%error_particle = p%id(worst)
         write (errmsg, '(a,i0,a,es12.5,a,i0,a,i0,a,es12.5,a,es12.5,a,es12.5,a)') 'particle left the domain at step ', &
           s%step, ', t = ', s%time, ' s: particle ', p%id(worst), ' on axis ', worst_axis, ' at ', &
           p%pos(worst_axis, worst), ' outside [', opt%domain_min(worst_axis), ', ', opt%domain_max(worst_axis), &

@@ -21,6 +21,7 @@
 !> the secondary currents of the second kind in a straight channel; this term can.
 module sph_turbulence
   use sph_kinds, only: wp, pi
+  use sph_manifest, only: kappa   ! von Karman's constant, shared with Python
   use sph_options, only: options_t, visc_sps_modified
   use sph_particles, only: particles_t, kind_fluid
   use sph_resolved_stress, only: unresolved_fraction
@@ -28,7 +29,6 @@ module sph_turbulence
   private
   public :: sps_update, sps_strain_magnitude, mixing_length
 
-  real(wp), parameter :: kappa = 0.41_wp
   !> the quadratic stress's coefficients (see the header; docs/turbulence.md for the calibration)
   real(wp), parameter :: nl_a1 = 2.54_wp, nl_a2 = -2.94_wp
 

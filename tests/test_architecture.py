@@ -3,6 +3,7 @@ private names imported from another module. Read from the sources: every import 
 inside functions and those under ``if TYPE_CHECKING:`` included (a type checker or a later
 run-time import follows them as well), relative and absolute (``sphysics_rough.x``) alike."""
 import ast
+import sys
 import textwrap
 from pathlib import Path
 
@@ -231,12 +232,17 @@ def test_the_constants_scan_finds_a_restated_kappa(tmp_path):
 
 
 def test_the_core_has_the_same_kappa():
-    """The Fortran core keeps its own kappa (sph_turbulence): the same number as the Python one."""
+    """kappa reaches the Fortran core from the core manifest (the generated sph_manifest), the
+    module Python's KAPPA reads too: the hand-written core keeps no copy of it."""
     import re
+    sys.path.insert(0, str(PKG.parents[1] / "tools"))
+    import gen_manifest
+    from sphysics_rough.model import core_manifest
     from sphysics_rough.model.constants import KAPPA
-    text = (PKG.parents[1] / "fortran" / "sph_turbulence.f90").read_text()
-    found = re.findall(r"real\(wp\),\s*parameter\s*::\s*kappa\s*=\s*([0-9.eEdD+-]+)_wp", text, flags=re.I)
-    assert found == [repr(KAPPA)], found
+    generated = gen_manifest.fortran(gen_manifest.tomllib.loads(core_manifest.MANIFEST_FILE.read_text()))
+    assert re.findall(r"::\s*kappa\s*=\s*([0-9.eE+-]+)_real64", generated) == [repr(KAPPA)]
+    for path in (PKG.parents[1] / "fortran").glob("*.f90"):
+        assert not re.search(r"parameter\s*::\s*kappa\s*=", path.read_text(), flags=re.I), path
 
 
 #: the most lines a function of the instruments layer may take (the report's analyse and markdown

@@ -11,8 +11,6 @@ can handle. The core returns an error code (sph_kinds err_*) with its message; t
 """
 from __future__ import annotations
 
-import re
-
 
 class ConfigError(ValueError):
     """Bad input: a parameter, a size or a combination that the core refuses."""
@@ -63,15 +61,24 @@ def shown_name(name) -> str:
     return repr(name)
 
 
-#: core error code (fortran/sph_kinds.f90, err_*) -> exception class
-CODES = {1: ConfigError, 2: NonFiniteState, 3: DensityOutOfWindow, 4: ParticleLeftDomain, 5: TimeStepCollapse}
+def _exception_classes() -> dict:
+    """core error code -> exception class, from the core manifest (which also generates the
+    Fortran codes, sph_manifest err_*)."""
+    from .model.core_manifest import ERRORS
+    return {code: globals()[row.exception] for code, row in ERRORS.items()}
 
 
-def from_core(code: int, message: str, *, default: type = ConfigError, step=None, time=None) -> Exception:
+#: core error code (the core manifest's, err_* in Fortran) -> exception class
+CODES = _exception_classes()
+
+
+def from_core(code: int, message: str, *, default: type = ConfigError, step=None, time=None,
+              particle: int | None = None) -> Exception:
     """The exception for a core error code and message; ``default`` where the code is unknown
-    (a routine that reports failures of one kind only)."""
+    (a routine that reports failures of one kind only). ``particle``: the original id the core
+    names (solver%error_particle; None or negative: none)."""
     cls = CODES.get(int(code), default) if code else default
     if issubclass(cls, SimulationError):
-        found = re.search(r"particle (\d+)", message)
-        return cls(message, step=step, time=time, particle=int(found.group(1)) if found else None)
+        return cls(message, step=step, time=time,
+                   particle=int(particle) if particle is not None and particle >= 0 else None)
     return cls(message)

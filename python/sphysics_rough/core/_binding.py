@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import _fortran as _core
-from ..model import core_schema
+from ..model import core_manifest, core_schema
 from .. import errors
 from ..errors import ConfigError, SimulationError  # noqa: F401  (re-exported)
 
@@ -18,10 +18,9 @@ from ..errors import ConfigError, SimulationError  # noqa: F401  (re-exported)
 KERNEL_CODES = core_schema.codes("kernel")
 VISCOSITY_CODES = core_schema.codes("viscosity")
 INTEGRATOR_CODES = core_schema.codes("integrator")
-N_DIAGNOSTICS = 12
-DIAGNOSTIC_NAMES = ("mass", "kinetic_energy", "potential_energy", "momentum_x", "momentum_y",
-                    "momentum_z", "max_speed", "rho_min", "rho_max", "n_fluid", "boundary_mass",
-                    "max_acceleration")
+# the core's diagnostics row, from the core manifest (which generates the Fortran side)
+DIAGNOSTIC_NAMES = core_manifest.DIAGNOSTIC_NAMES
+N_DIAGNOSTICS = len(DIAGNOSTIC_NAMES)
 
 
 def _api():
@@ -39,7 +38,7 @@ def _call(name: str, *args, error: type = ConfigError, solver=None):
         if solver is None:
             raise error(message) from None
         raise errors.from_core(int(solver.error_code), message, default=error, step=int(solver.step),
-                               time=float(solver.time)) from None
+                               time=float(solver.time), particle=int(solver.error_particle)) from None
 
 
 class _OwnedArray:

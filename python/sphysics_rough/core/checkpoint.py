@@ -30,6 +30,7 @@ import numpy as np
 import pandas as pd
 
 from . import io, probes
+from ..model import core_manifest
 from ..model.config import CaseConfig, tomllib
 
 CHECKPOINT_NAME = "checkpoint.h5"
@@ -92,15 +93,13 @@ def _checked(ds, path: Path, hashed: bool = False):
                              f"corrupted; resume from a copy, or start the run again")
     return data
 
-#: Every per-particle array of particles_t except the permutation scratch (rwork, iwork) and the
-#: pair loop's packed records (pair_fields, rewritten at every force evaluation).
-PARTICLE_ARRAYS = ("pos", "vel", "rho", "mass", "press", "sound", "p_over_rho2", "kind", "id", "acc",
-                   "drho", "xsph", "vel_visc", "vel_grad", "sps_tau", "nu_t", "visc_rate", "pos_start",
-                   "vel_start", "rho_start", "shift")
+#: Every per-particle array of a run's state (the core manifest's particle arrays: all of particles_t
+#: except the permutation scratch and the pair loop's packed records, rewritten at every evaluation).
+PARTICLE_ARRAYS = tuple(a.name for a in core_manifest.PARTICLE_ARRAYS if a.checkpoint == "required")
 #: Arrays added since the format was fixed: written, read where the file has them (an older
 #: checkpoint restores without them: the drag of the budget is then NaN until the next step; the
 #: quadratic SPS stress and the resolved-stress averages, off in every earlier run, stay zero).
-OPTIONAL_ARRAYS = ("drag_acc", "sps_nl", "sps_resolved")
+OPTIONAL_ARRAYS = tuple(a.name for a in core_manifest.PARTICLE_ARRAYS if a.checkpoint == "optional")
 
 
 class RunInterrupted(Exception):

@@ -36,6 +36,7 @@ import numpy as np
 import pandas as pd
 
 from ..model.axes import AXIS_NAMES, VELOCITY_NAMES  # noqa: F401  (the axis convention, declared in the model)
+from ..model import core_manifest
 from ..version import commit
 
 
@@ -57,14 +58,9 @@ SNAPSHOT_FIELDS = {
 SNAPSHOT_FLAGS = {"kind": "fluid boundary", "free_surface": "not_free_surface free_surface"}
 DIAGNOSTIC_UNITS = {
     "time": ("s", "simulated time"), "step": ("1", "time step number"), "dt": ("s", "last time step"),
-    "mass": ("kg{w}", "total mass"), "kinetic_energy": ("J{w}", "kinetic energy of the fluid"),
-    "potential_energy": ("J{w}", "potential energy of the fluid"),
-    "momentum_x": ("kg m s-1{w}", "fluid momentum, x"), "momentum_y": ("kg m s-1{w}", "fluid momentum, y"),
-    "momentum_z": ("kg m s-1{w}", "fluid momentum, z (vertical)"),
-    "max_speed": ("m s-1", "largest fluid speed"), "rho_min": ("kg m-3", "smallest fluid density"),
-    "rho_max": ("kg m-3", "largest fluid density"), "n_fluid": ("1", "fluid particles in the domain"),
-    "boundary_mass": ("kg{w}", "total mass of the boundary particles"),
-    "max_acceleration": ("m s-2", "largest fluid acceleration"),
+    # the core's row, from the core manifest
+    **{d.name: (d.unit, d.long_name) for d in core_manifest.DIAGNOSTICS},
+    # what the package computes from the particles
     "fluid_x_max": ("m", "largest x of the fluid"), "fluid_z_max": ("m", "highest fluid particle"),
     "bulk_u": ("m s-1", "bulk velocity: mean u of the fluid above the datum"),
     "force_gravity": ("m2 s-2", "streamwise gravity force on the fluid per unit bed area and density"),

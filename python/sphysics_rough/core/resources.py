@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 import os
 
+from ..model import core_manifest
 from ..model.config import CaseConfig
 
 NEIGHBOUR_SLOTS = {2: 48, 3: 160}
@@ -22,15 +23,16 @@ USABLE_SHARE = 0.8
 
 
 def particle_bytes(dim: int) -> int:
-    """Bytes per particle in the core and its Python copies."""
-    doubles = (7 * dim            # pos, vel, acc, xsph, vel_visc, pos_start, vel_start
-               + 4 * dim * dim    # vel_grad, sps_tau, sps_nl, rwork
-               + 2 * dim + 1      # shift
-               + 2 * dim + 9      # the pair loop's neighbour record (pair_fields)
-               + 9                # rho, mass, press, sound, p_over_rho2, drho, visc_rate, rho_start, nu_t
-               + 3                # sps_resolved
-               + dim)             # neighbour-list build positions
-    ints = 3 + 2 + NEIGHBOUR_SLOTS[dim]   # kind, id, iwork; neighbour counts; list slots
+    """Bytes per particle in the core and its Python copies: the state's arrays (the core
+    manifest's), the core's scratch and the neighbour list."""
+    state = core_manifest.PARTICLE_ARRAYS
+    doubles = (sum(a.width(dim) for a in state if a.type == "real")
+               + max(dim * dim, 2 * dim + 1)   # rwork (permutation scratch)
+               + 2 * dim + 9                   # the pair loop's neighbour record (pair_fields)
+               + dim)                          # neighbour-list build positions
+    ints = (sum(a.width(dim) for a in state if a.type == "integer")
+            + 2                                # iwork, ghost
+            + 2 + NEIGHBOUR_SLOTS[dim])        # neighbour counts; list slots
     python_copy = 8 * (2 * dim + 2) + 4   # the generated ParticleSet kept by the Simulation
     return 8 * doubles + 4 * ints + python_copy
 

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 from .axes import VELOCITY_NAMES
+from .core_manifest import PROBE_CODES
 
 
 @dataclass(frozen=True)
@@ -26,7 +27,7 @@ class ProbeValue:
 @dataclass(frozen=True)
 class ProbeKind:
     name: str                                          # probes.<name>, group <name>/ of probes.h5
-    code: int                                          # the core's probe_<name>
+    code: int                                          # the core's probe_<name> (core manifest)
     horizontal: bool                                   # a position is (x[, y]) (True) or a point
     values: Callable[[int], tuple[ProbeValue, ...]]    # per sample, in the core's order, by dim
     doc: str                                           # the case parameter's doc line
@@ -44,7 +45,7 @@ _AXIS_LONG = {"u": "x", "v": "y", "w": "z (vertical)"}
 
 PROBE_KINDS: dict[str, ProbeKind] = {k.name: k for k in (
     ProbeKind(
-        "velocity", 1, False,
+        "velocity", PROBE_CODES["velocity"], False,
         lambda dim: tuple(ProbeValue(c, "m s-1", f"volume-averaged velocity, {_AXIS_LONG[c]}")
                           for c in VELOCITY_NAMES[dim])
         + (ProbeValue("coverage", "1", "share of the sampling volume inside the fluid"),),
@@ -53,7 +54,7 @@ PROBE_KINDS: dict[str, ProbeKind] = {k.name: k for k in (
         "(cylinder, vertical axis; 2D: x-z rectangle) by Gauss quadrature; nodes outside the fluid (colour "
         "function < 1/2) are left out (coverage)."),
     ProbeKind(
-        "wave", 2, True,
+        "wave", PROBE_CODES["wave"], True,
         lambda dim: (ProbeValue("eta", "m", "free-surface elevation z"),
                      ProbeValue("eta_lowpass", "m", "free-surface elevation z, low-passed (lowpass_hz)")),
         "wave probe positions [m], one x (3D: [x, y]) per probe",
@@ -62,7 +63,7 @@ PROBE_KINDS: dict[str, ProbeKind] = {k.name: k for k in (
         "of the probe; optional causal 2nd-order Butterworth low-pass.",
         filter_state=True),
     ProbeKind(
-        "pressure", 3, False,
+        "pressure", PROBE_CODES["pressure"], False,
         lambda dim: (ProbeValue("p", "Pa", "pressure (Shepard interpolation of the fluid particles' pressure "
                                             "of the last force evaluation)"),
                      ProbeValue("colour", "1", "kernel colour function sum_j V_j W at the point (1 inside "
