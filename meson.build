@@ -36,8 +36,10 @@ endforeach
 # The generated sources, one build step (tools/gen_core.py): the options module (options_t, the
 # choice codes and every option's range check) from the option table that Python reads too, and
 # the specialised loop routines (dimension x kernel x pair physics) from the axes in
-# fortran/specialisations.toml and the loop bodies, one submodule per parent module. The tables
-# and bodies are inputs, so editing one regenerates and recompiles what follows from it.
+# fortran/specialisations.toml and the loop bodies, one submodule per parent module; the pair
+# loop's frame (sph_rates_body.inc) takes the pair terms of fortran/terms/ that the table lists.
+# The tables and bodies are inputs and the generator's depfile names every file it read (the
+# terms too), so editing one regenerates and recompiles what follows from it.
 option_table = files('python/sphysics_rough/model/core_options.toml')
 loop_bodies = files(
   'fortran/sph_rates_body.inc', 'fortran/sph_wall_velocity_body.inc', 'fortran/sph_kernel_average_body.inc',
@@ -51,7 +53,9 @@ generated_src = custom_target('core_generated',
            'sph_neighbours_specialised.f90', 'sph_kernels_specialised.f90', 'sph_density_relaxation_specialised.f90',
            'sph_mls_filter_specialised.f90'],
   depend_files: files('tools/gen_core.py', 'tools/gen_options.py', 'tools/gen_specialisations.py'),
-  command: [py, files('tools/gen_core.py'), '@INPUT0@', '@INPUT1@', '@INPUT2@', '@OUTDIR@', '@OUTPUT@'])
+  depfile: 'core_generated.d',
+  command: [py, files('tools/gen_core.py'), '@INPUT0@', '@INPUT1@', '@INPUT2@', '@OUTDIR@', '@OUTPUT@',
+            '--depfile', '@DEPFILE@'])
 options_src = generated_src[0]
 core_src += generated_src
 
@@ -195,5 +199,16 @@ test('fortran_kernels', executable('test_kernels', 'ftest/test_kernels.f90',
   link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')
 test('fortran_core', executable('test_core', 'ftest/test_core.f90', 'ftest/unit_checks.f90',
   link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')
+# the pair terms one at a time against brute-force pair sums: the rates frame with a named list of
+# terms only (the table's [family.rates.probe], generated for the test, not in the library)
+rates_probe_src = custom_target('rates_probe',
+  input: [files('fortran/specialisations.toml'), option_table],
+  output: 'sph_rates_probe.f90',
+  depend_files: files('tools/gen_options.py', 'tools/gen_specialisations.py'),
+  depfile: 'rates_probe.d',
+  command: [py, files('tools/gen_specialisations.py'), '@INPUT0@', '@OUTDIR@', '--options', '@INPUT1@',
+            '--probe', 'rates', '--depfile', '@DEPFILE@'])
+test('fortran_terms', executable('test_terms', 'ftest/test_terms.f90', rates_probe_src, 'ftest/unit_checks.f90',
+  link_with: core_lib, dependencies: [omp_dep, mpi_dep], fortran_args: ['-fopenmp'], build_by_default: false), suite: 'fortran')
 test('fortran_neighbours', executable('test_neighbours', 'ftest/test_neighbours.f90', 'ftest/unit_checks.f90',
   link_with: core_lib, dependencies: [omp_dep, mpi_dep], build_by_default: false), suite: 'fortran')
