@@ -9,7 +9,8 @@
 !> kernel_kind and visc_kind as constants, so no option is tested inside the pair loop.
 module sph_forces
   use sph_kinds, only: wp, sp, max_dim
-  use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified
+  use sph_options, only: kernel_cubic, kernel_wendland, visc_artificial, visc_laminar, visc_sps, visc_sps_modified, &
+                         visc_laminar_morris
   use sph_particles, only: particles_t, kind_fluid, pf_mass, pf_rho, pf_pr, pf_vol, pf_fluid, pf_sound, pf_nu_t, pf_tau, &
                            pf_strain
   use sph_kernels, only: kernel_t
@@ -19,15 +20,17 @@ module sph_forces
   private
   ! kgc_det and kgc_solve are public because the generated pair loops (a submodule) call them:
   ! gfortran drops private procedures that the module itself does not call
-  public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of, pair_lanes
-  public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy, pair_sps_eddy_harmonic
+  public :: pair_params_t, forces_compute, tensile_r, kgc_det, kgc_solve, pair_kind_of, pair_lanes, viscosity_has_sps
+  public :: pair_artificial, pair_laminar, pair_sps_stress, pair_sps_eddy, pair_sps_eddy_harmonic, pair_laminar_morris
 
   !> The pair terms of the momentum equation, an axis of the specialisations
   !> (fortran/specialisations.toml): artificial viscosity, laminar viscosity, laminar + SPS stress,
   !> laminar + SPS in eddy-viscosity form (eddy viscosity in the pair term, isotropic stress).
-  ! pair_sps_eddy_harmonic: the eddy-viscosity form with the harmonic pair mean of nu_t (sps_pair_mean)
+  ! pair_sps_eddy_harmonic: the eddy-viscosity form with the harmonic pair mean of nu_t (sps_pair_mean);
+  ! pair_laminar_morris: laminar viscosity in Morris et al.'s (1997) form. The codes are names, not
+  ! an order: test them by name (viscosity_has_sps), never with >=.
   integer, parameter :: pair_artificial = 1, pair_laminar = 2, pair_sps_stress = 3, pair_sps_eddy = 4, &
-                        pair_sps_eddy_harmonic = 5
+                        pair_sps_eddy_harmonic = 5, pair_laminar_morris = 6
   !> partial sums per quantity in the pair loops (sph_rates_body.inc: the lanes are independent, so
   !> they vectorise, and the order is fixed in the source, whatever the vector width)
   integer, parameter :: pair_lanes = 4
@@ -72,9 +75,16 @@ module sph_forces
 
 contains
 
+  !> Whether viscosity option `visc` (sph_options) is an SPS closure (standard or modified).
+  pure logical function viscosity_has_sps(visc)
+    integer, intent(in) :: visc
+    viscosity_has_sps = visc == visc_sps .or. visc == visc_sps_modified
+  end function viscosity_has_sps
+
   !> The pair terms of viscosity option `visc` (sph_options) with SPS form `sps_form`
   !> (0: stress, 1: eddy viscosity) and, in the eddy-viscosity form, the pair mean of nu_t
-  !> (`harmonic`: the harmonic instead of the arithmetic one).
+  !> (`harmonic`: the harmonic instead of the arithmetic one). 0 for a code it does not know
+  !> (options_validate refuses those first): the dispatcher then finds no specialisation.
   pure integer function pair_kind_of(visc, sps_form, harmonic) result(kind)
     integer, intent(in) :: visc, sps_form
     logical, intent(in) :: harmonic
@@ -83,9 +93,13 @@ contains
       kind = pair_artificial
     case (visc_laminar)
       kind = pair_laminar
-    case default
+    case (visc_laminar_morris)
+      kind = pair_laminar_morris
+    case (visc_sps, visc_sps_modified)
       kind = merge(pair_sps_eddy, pair_sps_stress, sps_form == 1)
       if (kind == pair_sps_eddy .and. harmonic) kind = pair_sps_eddy_harmonic
+    case default
+      kind = 0
     end select
   end function pair_kind_of
 

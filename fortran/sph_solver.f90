@@ -1,13 +1,13 @@
 !> The solver: state, one force evaluation ("stage"), one time step, and the health checks.
 module sph_solver
   use sph_kinds, only: wp, sp, max_dim, errmsg_len, err_nonfinite, err_density, err_domain, err_dt_collapse
-  use sph_options, only: options_t, options_validate, visc_laminar, visc_sps, visc_sps_modified, sps_pair_mean_harmonic, &
+  use sph_options, only: options_t, options_validate, visc_artificial, visc_sps_modified, sps_pair_mean_harmonic, &
                          integrator_symplectic, integrator_verlet, pair_precision_single
   use sph_particles, only: particles_t, particles_alloc, kind_fluid, kind_boundary
   use sph_kernels, only: kernel_t, kernel_init, kernel_eval
   use sph_eos, only: eos_t, eos_init, eos_update
   use sph_neighbours, only: grid_t, grid_init, grid_update
-  use sph_forces, only: pair_params_t, forces_compute, pair_kind_of
+  use sph_forces, only: pair_params_t, forces_compute, pair_kind_of, viscosity_has_sps
   use sph_density_filter, only: shepard_filter
   use sph_boundaries, only: boundary_update_due, domain_wrap, boundary_wall_velocity, boundary_side_wall_slip
   use sph_integrators, only: integrator_save_start, integrator_linear_update, integrator_symplectic_final, &
@@ -135,7 +135,7 @@ contains
       call setup_upstream_pair_options(s)   ! after grid_init: the seam rule lives in the grid
       ! fluid neighbours first in the lists: the shifting's velocity gradient is then a partial
       ! sum of the SPS gradient (sph_rates_body.inc)
-      s%grid%fluid_first = opt%shifting > 0.0_wp .and. opt%viscosity >= visc_sps
+      s%grid%fluid_first = opt%shifting > 0.0_wp .and. viscosity_has_sps(opt%viscosity)
       s%relax_s0 = lattice_kernel_sum(s%kernel, opt%dim, opt%dx)
       call resolved_setup(s%resolved, opt%dim, opt%dx, opt%domain_min, opt%domain_max, &
                           opt%viscosity == visc_sps_modified .and. opt%sps_resolved_time > 0.0_wp)
@@ -146,8 +146,8 @@ contains
       s%pair%pressure_form = opt%pressure_gradient
       s%pair%pair_kind = pair_kind_of(opt%viscosity, opt%sps_form, opt%sps_pair_mean == sps_pair_mean_harmonic)
       s%pair%pair_real = merge(sp, wp, opt%pair_precision == pair_precision_single)
-      if (opt%viscosity >= visc_sps .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
-      s%pair%sps_tensor = opt%viscosity >= visc_sps .and. opt%sps_form == 1 .and. opt%sps_nonlinear > 0.0_wp
+      if (viscosity_has_sps(opt%viscosity) .and. opt%sps_form == 1) s%pair%nu_t_weight = 0.5_wp
+      s%pair%sps_tensor = viscosity_has_sps(opt%viscosity) .and. opt%sps_form == 1 .and. opt%sps_nonlinear > 0.0_wp
       s%pair%delta_h_c0 = opt%density_diffusion * opt%h * opt%c0
       s%pair%rho0_g_over_c2 = opt%rho0 * abs(opt%gravity(opt%dim)) / (opt%c0 * opt%c0)
       call wrap_domain(s)
@@ -241,7 +241,7 @@ contains
     call roughness_apply(s%particles, s%roughness, s%opt)
     call lap(s, phase_body_forces, t)
     ! the SPS stress of this evaluation is used by the next one
-    if (visc >= visc_sps) call sps_update(s%particles, s%opt)
+    if (viscosity_has_sps(visc)) call sps_update(s%particles, s%opt)
     ! the running averages of the resolved and modelled stress (one or two evaluations a step)
     if (s%resolved%active) call resolved_stress_update(s%resolved, s%particles, &
       min(1.0_wp, s%dt / (merge(1.0_wp, 2.0_wp, s%opt%integrator == integrator_verlet) * s%opt%sps_resolved_time)), &
@@ -385,7 +385,7 @@ contains
     rho_floor = -huge(1.0_wp)
     if (s%opt%boundary_density_clip == 1) rho_floor = s%opt%rho0
     nu_dt = 0.0_wp
-    if (s%opt%viscosity >= visc_laminar) nu_dt = s%opt%nu0 + largest_eddy_viscosity(s)
+    if (s%opt%viscosity /= visc_artificial) nu_dt = s%opt%nu0 + largest_eddy_viscosity(s)
 
     if (s%opt%integrator == integrator_verlet) then
       call verlet_step(s, dt, bnd, rho_floor, nu_dt, dt_next, ierr, errmsg)

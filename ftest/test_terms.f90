@@ -21,8 +21,8 @@ program test_terms
   type(kernel_t) :: ker
   type(pair_params_t) :: prm
   character(len=errmsg_len) :: errmsg
-  character(len=24), parameter :: probes(5) = [character(len=24) :: 'continuity', 'pressure_symmetric', &
-    'viscosity_laminar', 'density_diffusion', 'boundary_continuity']
+  character(len=24), parameter :: probes(6) = [character(len=24) :: 'continuity', 'pressure_symmetric', &
+    'viscosity_laminar', 'viscosity_morris', 'density_diffusion', 'boundary_continuity']
   integer :: ierr, i, t
 
   call make_patch()
@@ -132,6 +132,9 @@ contains
         case ('viscosity_laminar')
           ! Lo & Shao (2002): m_j 4 nu0 r.grad W / ((rho_i + rho_j)(r^2 + eta^2)) v_ij
           c(1:2) = m_j * 4.0_wp * prm%nu0 * rdotgw / ((rho_i + rho_j) * (r * r + prm%eta2)) * vvij
+        case ('viscosity_morris')
+          ! Morris et al. (1997): m_j (mu_i + mu_j) / (rho_i rho_j) r.grad W / (r^2 + eta^2) v_ij, mu = rho nu0
+          c(1:2) = m_j * prm%nu0 * (rho_i + rho_j) / (rho_i * rho_j) * rdotgw / (r * r + prm%eta2) * vvij
         case ('density_diffusion')
           ! fluid j only: delta h c0 2 (rho_j - rho_i - rho0 g (z_i - z_j) / c0^2) r_ji.grad W / (r^2 + eta^2) V_j
           if (p%kind(j) == kind_fluid) c(3) = prm%delta_h_c0 * 2.0_wp * (rho_j - rho_i - prm%rho0_g_over_c2 * rij(2)) &

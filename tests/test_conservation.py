@@ -6,7 +6,7 @@ import sphysics_rough as sr
 from sphysics_rough.model.geometry import FLUID, ParticleSet
 
 
-@pytest.mark.parametrize("viscosity", ["artificial", "laminar"])
+@pytest.mark.parametrize("viscosity", ["artificial", "laminar", "laminar_morris"])
 @pytest.mark.parametrize("integrator", ["predictor_corrector", "symplectic"])
 def test_free_blob_conserves_momentum(viscosity, integrator):
     dx = 0.01

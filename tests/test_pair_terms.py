@@ -49,7 +49,8 @@ def test_every_term_states_its_formula_inputs_and_slots():
 
 def test_no_ordinal_tests_of_the_pair_physics_or_the_viscosity_codes():
     """The codes are names: a new value must not fall into a `>=` range by accident."""
-    sources = [FORTRAN / "sph_rates_body.inc", *sorted((FORTRAN / "terms").glob("*.inc"))]
+    sources = [FORTRAN / "sph_rates_body.inc", *sorted((FORTRAN / "terms").glob("*.inc")),
+               FORTRAN / "sph_solver.f90", FORTRAN / "sph_forces.f90"]
     for path in sources:
         text = path.read_text()
         assert not re.search(r"(pair_kind|viscosity|visc)\s*[<>]=?\s*\w", text), path.name
@@ -103,3 +104,17 @@ def test_the_generator_refuses_a_switched_term_in_the_pair_pass_and_unlisted_rea
     fam["term"] = [{"name": "sneaky"}]
     with pytest.raises(SystemExit, match="sneaky reads n_rho without listing it"):
         gen.fused_body(fam, combo, axes, FORTRAN)
+
+
+def test_morris_viscosity_is_one_option_value_with_its_checks():
+    """A new term is a term file, a table row and a choice: the case schema offers it, and a bad
+    value or a missing nu0 is refused naming the parameter and what is allowed."""
+    import sphysics_rough as sr
+    from sphysics_rough.model import core_schema
+    assert "laminar_morris" in core_schema.codes("viscosity")
+    base = sr.CaseConfig.from_toml(sr.case.cases_dir() / "poiseuille.toml").quick_variant()
+    assert base.with_overrides({"physics.viscosity": "laminar_morris"}).physics.viscosity == "laminar_morris"
+    with pytest.raises(ValueError, match=r"physics\.viscosity.*laminar_morris"):
+        base.with_overrides({"physics.viscosity": "morris"})
+    with pytest.raises(ValueError, match=r"physics\.nu0.*must be > 0.*laminar_morris"):
+        base.with_overrides({"physics.viscosity": "laminar_morris", "physics.nu0": 0.0})

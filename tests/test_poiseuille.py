@@ -41,3 +41,17 @@ def test_flow_is_steady_and_unidirectional(run):
     fluid, fluid0 = df[df.kind == 0], earlier[earlier.kind == 0]
     assert np.max(np.abs(fluid.u.to_numpy() - fluid0.u.to_numpy())) < 2e-3 * umax
     assert np.max(np.abs(fluid.w)) < 1e-2 * umax
+
+
+def test_morris_viscosity_gives_the_same_parabola(cases_dir):
+    """The Morris et al. (1997) laminar term (physics.viscosity = "laminar_morris", one term file and
+    one table row) reaches the analytic profile as Lo & Shao's does: at the nearly uniform density
+    of this flow the two forms differ only by O((rho_i - rho_j)^2 / rho^2)."""
+    cfg = sr.CaseConfig.from_toml(cases_dir / "poiseuille.toml").with_overrides(
+        {"physics.viscosity": "laminar_morris"})
+    sim = sr.Simulation(cfg)
+    sim.run(until=10.0, output_every=10.0, progress=False)
+    fluid = sim.particles().query("kind == 0")
+    u_exact, umax = analytic(cfg, fluid.z.to_numpy())
+    assert np.sqrt(np.mean((fluid.u.to_numpy() - u_exact) ** 2)) / umax < 0.02
+    assert np.max(np.abs(fluid.w)) < 1e-2 * umax

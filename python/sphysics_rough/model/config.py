@@ -533,7 +533,8 @@ class CaseConfig:
             raise ConfigError(f"physics.sps_nonlinear = {ph.sps_nonlinear!r} needs an SPS closure: "
                              f"physics.viscosity = {ph.viscosity!r} must be 'sps' or 'sps_modified' (or set "
                              f"physics.sps_nonlinear = 0)")
-        if ph.viscosity in ("laminar", "sps", "sps_modified") and not ph.nu0 > 0:
+        # every closure but the artificial viscosity has a physical nu0
+        if ph.viscosity != "artificial" and not ph.nu0 > 0:
             raise ConfigError(f"physics.nu0 = {ph.nu0!r} is out of range: must be > 0 for laminar viscosity "
                              f"(physics.viscosity = {ph.viscosity!r})")
         if t.mls_every > 0 and t.shepard_every > 0:
