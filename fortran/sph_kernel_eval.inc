@@ -2,7 +2,9 @@
 ! Included where the kernel must be inlined: sph_kernels (the reference API) and the pair
 ! loops (sph_forces, sph_density_filter), where kernel_kind is a compile-time constant so
 ! the select below disappears. Needs the real kind kk of q, w, f (wp, or the pair loops' kind),
-! locals kq_t, kq_t3 of that kind and a kernel_t `ker`.
+! locals kq_t, kq_t3 of that kind and a kernel_t `ker`. Every kernel has its case and there is no
+! case default: the generator refuses a select over an axis that misses one of its values, so a
+! new kernel without its case here stops the build, by name.
 select case (kernel_kind)
 case (kernel_wendland)
   ! Wendland C2: W = a (1 - q/2)^4 (2q + 1),  dW/dr / r = -5 a (1 - q/2)^3 / h^2
@@ -10,7 +12,7 @@ case (kernel_wendland)
   kq_t3 = kq_t * kq_t * kq_t
   w = real(ker%a_w, kk) * kq_t3 * kq_t * (2.0_kk * q + 1.0_kk)
   f = -5.0_kk * real(ker%a_f, kk) * kq_t3
-case default
+case (kernel_cubic)
   ! cubic spline (Monaghan & Lattanzio 1985); both pieces evaluated and one picked, so that the
   ! pair loops stay branch-free and vectorise (the outer piece's 1/q is not used where q <= 1,
   ! q = 0 included; max() keeps its value finite)

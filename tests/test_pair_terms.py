@@ -118,3 +118,18 @@ def test_morris_viscosity_is_one_option_value_with_its_checks():
         base.with_overrides({"physics.viscosity": "morris"})
     with pytest.raises(ValueError, match=r"physics\.nu0.*must be > 0.*laminar_morris"):
         base.with_overrides({"physics.viscosity": "laminar_morris", "physics.nu0": 0.0})
+
+
+def test_a_select_over_an_axis_must_name_every_value_without_a_default(table):
+    """The kernel select (sph_kernel_eval.inc) names each kernel: a new kernel choice without its
+    case stops the build with its name instead of falling into another kernel's branch."""
+    _, axes = table
+    body = gen.expand(FORTRAN / "sph_kernel_eval.inc")
+    gen.check_axis_selects(body, axes, "sph_kernel_eval.inc")
+    more = copy.deepcopy(axes)
+    more["kernel_kind"]["values"].append("kernel_quintic")
+    with pytest.raises(SystemExit, match="no case for kernel_quintic"):
+        gen.check_axis_selects(body, more, "sph_kernel_eval.inc")
+    with pytest.raises(SystemExit, match="case default"):
+        gen.check_axis_selects(["select case (kernel_kind)", "case (kernel_wendland)", "case default", "end select"],
+                               axes, "a body")

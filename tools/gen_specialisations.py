@@ -224,6 +224,36 @@ def fused_body(fam: dict, combo: dict, axes: dict, src_dir: Path, only: list[str
     return listing + frame["dummies"] + traits + shared + locals_ + code
 
 
+SELECT = re.compile(r"^\s*select case \((\w+)\)", re.IGNORECASE)
+CASE = re.compile(r"^\s*case\s*(default|\((.*)\))", re.IGNORECASE)
+END_SELECT = re.compile(r"^\s*end\s*select", re.IGNORECASE)
+
+
+def check_axis_selects(lines: list[str], axes: dict, where: str) -> None:
+    """A select over an axis (select case (kernel_kind)) must name every value of the axis and have
+    no case default: a new value without its case is a build error that names it, not a silent
+    fall-through into another value's branch."""
+    stack = []   # per open select: the axis or None, the labels seen
+    for line in lines:
+        code = line.split("!")[0]
+        m = SELECT.match(code)
+        if m:
+            stack.append((m.group(1) if m.group(1) in axes else None, set()))
+        elif stack and CASE.match(code):
+            axis, labels = stack[-1]
+            c = CASE.match(code)
+            if axis and c.group(1).lower() == "default":
+                sys.exit(f"gen_specialisations: {where}: the select over {axis} has a case default; "
+                         f"name each of its values ({', '.join(axes[axis]['values'])}) instead")
+            if axis and c.group(2):
+                labels.update(v.strip() for v in c.group(2).split(","))
+        elif stack and END_SELECT.match(code):
+            axis, labels = stack.pop()
+            missing = [v for v in axes[axis]["values"] if v not in labels] if axis else []
+            if missing:
+                sys.exit(f"gen_specialisations: {where}: the select over {axis} has no case for {', '.join(missing)}")
+
+
 def indented(lines: list[str], indent: str = "    ") -> list[str]:
     return [indent + ln if ln.strip() else "" for ln in lines]
 
@@ -255,6 +285,7 @@ def family_source(name: str, fam: dict, axes: dict, src_dir: Path) -> str:
         out += ["", f"  {pure}subroutine {routine}({fam['dummies']})", f"    integer, parameter :: {consts}"]
         if "term" in fam:
             body = indented(fused_body(fam, {a: axes[a]["names"][c] for a, c in zip(fam["axes"], combo)}, axes, src_dir))
+        check_axis_selects(body, axes, routine)
         rule = fam.get("direct_reads")
         out += direct_reads(body, rule) if rule and rule["when"].replace(" ", "") in consts.replace(" ", "").split(",") \
             else body
@@ -317,6 +348,7 @@ def probe_source(name: str, fam: dict, axes: dict, src_dir: Path) -> str:
                                           if set(t.get("when", {})) <= set(combo) | {axis}))
         consts = ", ".join(f"{a} = {axes[a]['values'][axes[a]['names'].index(combo[a])]}" for a in fam["axes"])
         body = indented(fused_body(fam, combo, axes, src_dir, only=term_names))
+        check_axis_selects(body, axes, f"probe {probe_name}")
         rule = fam.get("direct_reads")
         if rule and rule["when"].replace(" ", "") in consts.replace(" ", "").split(","):
             body = direct_reads(body, rule)
