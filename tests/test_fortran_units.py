@@ -41,7 +41,11 @@ def test_kernel_normalisation_compiled_directly(tmp_path):
                     str(REPO / "python" / "sphysics_rough" / "model" / "core_options.toml"),
                     str(REPO / "fortran" / "sph_options_relations.inc"),
                     str(REPO / "fortran" / "specialisations.toml"), str(tmp_path), "sph_options.f90"], check=True)
-    sources = ([str(REPO / "fortran" / "sph_kinds.f90"), str(tmp_path / "sph_options.f90"),
+    # and the core manifest's module, which sph_kinds uses
+    subprocess.run([sys.executable, str(REPO / "tools" / "gen_manifest.py"),
+                    str(REPO / "python" / "sphysics_rough" / "model" / "core_manifest.toml"),
+                    str(tmp_path / "sph_manifest.f90")], check=True)
+    sources = ([str(tmp_path / "sph_manifest.f90"), str(REPO / "fortran" / "sph_kinds.f90"), str(tmp_path / "sph_options.f90"),
                 str(REPO / "fortran" / "sph_kernels.f90"), str(tmp_path / "sph_kernels_specialised.f90"),
                 str(REPO / "ftest" / "test_kernels.f90")])
     exe = tmp_path / "test_kernels"
