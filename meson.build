@@ -145,6 +145,7 @@ py.install_sources(
   'python/sphysics_rough/model/core_resolver.py',
   'python/sphysics_rough/model/core_schema.py',
   'python/sphysics_rough/model/geometry.py',
+  'python/sphysics_rough/model/key_names.py',
   'python/sphysics_rough/model/probe_kinds.py',
   'python/sphysics_rough/model/profiles.py',
   'python/sphysics_rough/model/roughness.py',

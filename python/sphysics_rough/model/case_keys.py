@@ -14,12 +14,11 @@ key with neither fails the suite (tests/test_case_reference.py).
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import re
 from dataclasses import dataclass
 from typing import Any
 
-from . import config, core_schema
+from . import config, core_schema, key_names
 
 #: the sections of a case file with their dataclass, in the order of a case file
 SECTIONS = {"geometry": config.GeometryConfig, "physics": config.PhysicsConfig, "time": config.TimeConfig,
@@ -217,23 +216,16 @@ def section_doc(section: str) -> str:
 
 
 def find(name: str) -> KeyEntry | None:
-    """The entry of a dotted key name, None if there is none."""
+    """The entry of a dotted key name (or of an alias's parameter), None if there is none."""
+    name = key_names.canonical(name)
     return next((e for e in case_keys() if e.name == name), None)
 
 
 def nearest(name: str, n: int = 3) -> list[str]:
     """The key names nearest to ``name`` (a typo: bed.drag_c -> bed.drag_cd), best first; a bare
-    key name (drag_cd) finds the dotted one."""
+    key name (drag_cd) finds the dotted one (model/key_names.py)."""
     names = [e.name for e in case_keys()] + list(SECTIONS) + list(VARIANT_TABLES) + ["core"]
-    bare = [n_ for n_ in names if n_.rpartition(".")[2] == name]
-    near = difflib.get_close_matches(name, names, n=n, cutoff=0.6)
-    tails = {n_.rpartition(".")[2]: n_ for n_ in names}
-    near_tail = [tails[t] for t in difflib.get_close_matches(name.rpartition(".")[2], list(tails), n=n, cutoff=0.75)]
-    out = []
-    for candidate in bare + near + near_tail:
-        if candidate not in out:
-            out.append(candidate)
-    return out[:n]
+    return key_names.nearest(name, names, n)
 
 
 __all__ = ["KeyEntry", "case_keys", "find", "nearest", "section_doc", "unit_of", "SECTIONS", "DIMENSIONLESS",

@@ -24,7 +24,7 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-from . import core_schema
+from . import core_schema, key_names
 from ..errors import ConfigError, shown_name
 from .axes import AXIS_NAMES
 from .constants import C_ROUGH, KAPPA
@@ -150,8 +150,10 @@ class _Section:
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted((k for k in data if k not in names), key=str)
         if unknown:
+            hint = key_names.did_you_mean(f"{where}.{unknown[0]}", [f"{where}.{n}" for n in names]) \
+                if len(unknown) == 1 and isinstance(unknown[0], str) else ""
             raise ConfigError(f"unknown parameter(s) {', '.join(shown_name(f'{where}.{u}') for u in unknown)}: "
-                             f"valid names in [{where}] are {', '.join(sorted(names))}")
+                             f"{hint}valid names in [{where}] are {', '.join(sorted(names))}")
         return cls(**data)
 
 
@@ -591,6 +593,10 @@ class CaseConfig:
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> "CaseConfig":
         data = copy.deepcopy(data)
+        try:   # ([roughness] cd is [bed] drag_cd: model/key_names.py)
+            data = key_names.resolve_table_aliases(data)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         top = {"name", "description", "dim", "geometry", "physics", "time", "bed", "flow", "quick", "presets",
                "probes", "core"}
         unknown = sorted((k for k in data if k not in top), key=str)
@@ -670,16 +676,20 @@ class CaseConfig:
         whole section. ``applicable``: refuse a key that the resulting case's geometry or dimension
         ignores (off for [quick] and [presets], which from_toml checked as a whole)."""
         data = self.to_dict()
-        overrides = _flatten_overrides(overrides, data)
+        try:   # (an inline table of an alias: roughness = {cd = 0.5})
+            overrides = key_names.resolve_table_aliases(overrides)
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+        overrides = _canonical_overrides(_flatten_overrides(overrides, data))
         for key, value in overrides.items():
             parts = key.split(".")
             target = data
             for p in parts[:-1]:
                 if p not in target or not isinstance(target[p], dict):
-                    raise ConfigError(f"unknown parameter {key!r}")
+                    raise ConfigError(_unknown_override(key, data))
                 target = target[p]
             if parts[-1] not in target and parts[:-1] != ["core"]:   # (a [core] override may be new)
-                raise ConfigError(f"unknown parameter {key!r}")
+                raise ConfigError(_unknown_override(key, data))
             target[parts[-1]] = value
         if applicable:   # (before from_dict: its range checks would name a key the user did not give)
             check_overrides_apply(data.get("geometry", {}).get("type"), data.get("dim"), overrides)
@@ -762,6 +772,37 @@ def _flatten_overrides(overrides: dict, data: dict, prefix: str = "") -> dict:
         else:
             flat[name] = value
     return flat
+
+
+def _canonical_overrides(flat: dict) -> dict:
+    """Dotted overrides with the aliases resolved (roughness.cd -> bed.drag_cd); an alias and its
+    parameter both given is an error."""
+    out = {}
+    for key, value in flat.items():
+        name = key_names.canonical(key) if isinstance(key, str) else key
+        if name in out:
+            raise ConfigError(f"{name} is given twice ({key} is another name of {name}): give one")
+        out[name] = value
+    return out
+
+
+def _dotted_names(data: dict, prefix: str = "") -> list[str]:
+    """Every dotted key of a case's dict (its sections' keys; [quick] and [presets] left out)."""
+    out = []
+    for key, value in data.items():
+        if key in ("quick", "presets") and not prefix:
+            continue
+        if isinstance(value, dict):
+            out += _dotted_names(value, f"{prefix}{key}.")
+        else:
+            out.append(f"{prefix}{key}")
+    return out
+
+
+def _unknown_override(key, data: dict) -> str:
+    """The one-line answer to an override of no parameter: the nearest names, where to see all."""
+    hint = key_names.did_you_mean(key, _dotted_names(data)) if isinstance(key, str) else ""
+    return f"unknown parameter {key!r}: {hint}`sphysics-rough describe` lists the parameters"
 
 
 def check_overrides_apply(gtype, dim, keys) -> None:
