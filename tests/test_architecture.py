@@ -9,7 +9,7 @@ from pathlib import Path
 PKG = Path(__file__).resolve().parents[1] / "python" / "sphysics_rough"
 #: a layer may import the layers after it in this list, never those before it
 LAYERS = ["", "studies", "legacy", "instruments", "core", "model"]   # "" = the top-level command modules
-BOTTOM = {"errors", "version", "cli"}                                 # top-level modules every layer may use
+BOTTOM = {"errors", "version", "cli", "extras"}                                 # top-level modules every layer may use
 GENERATED = {"_fortran", "_core"}                                     # the f90wrap and f2py modules
 
 

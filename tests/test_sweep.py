@@ -294,6 +294,6 @@ def test_command_lines_run_a_sweep_and_refuse_bad_input(tmp_path):
                     quick=True)[0].hash
     assert list(table.status) == ["ok"] and table.hash[0] == expected and "1/1 done" in done.stderr
     bad = cli("studies.sweep", "condition8", "--set", "bed.cdd=1,2")
-    assert bad.returncode == 2 and "unknown parameter 'bed.cdd': valid names in [bed] are" in bad.stderr
+    assert bad.returncode == 2 and "unknown parameter 'bed.cdd': did you mean 'bed.drag_cd'? valid names in [bed] are" in bad.stderr
     bad = cli("studies.calibrate", "--conditions", "2,4")
     assert bad.returncode == 2 and "conditions = 4 is not allowed" in bad.stderr

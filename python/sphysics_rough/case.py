@@ -18,7 +18,7 @@ from pathlib import Path
 
 from .core import checkpoint, export, io, probes, resources
 from .core.ranks import launched_ranks
-from . import cli
+from . import cli, extras
 from .instruments import plotting, uniform_flow
 from .core._binding import SimulationError
 from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
@@ -201,8 +201,7 @@ def _main_on_ranks(argv: list[str]) -> int:
         try:
             _RANKS = _Ranks()
         except ImportError:
-            print("error: launched on several ranks, but mpi4py is missing: pip install mpi4py (tools/setup.sh "
-                  "installs it)", file=sys.stderr)
+            print(f"error: {extras.message('mpi', 'a run launched on several ranks', ['mpi4py'])}", file=sys.stderr)
             return 2
         if _RANKS.rank != 0:   # the other ranks: no messages, no files of their own
             sys.stdout = open(os.devnull, "w")
@@ -229,6 +228,10 @@ def _main_on_ranks(argv: list[str]) -> int:
     except Exception as exc:   # (SystemExit passes)
         if debug:
             raise
+        hint = extras.hint_for(exc)
+        if hint:   # an optional extra's module missing: the pip install, not a bug
+            print(f"error: {hint}", file=sys.stderr)
+            return 2
         print(f"internal error: {type(exc).__name__}: {exc}\n(this is a bug, not your input: please report it "
               f"with the traceback that --debug prints)", file=sys.stderr)
         return 1

@@ -8,6 +8,9 @@ can handle. The core returns an error code (sph_kinds err_*) with its message; t
   with ``step``, ``time``, ``particle`` (the original id, where one is to blame) and
   ``quantity``; its subclasses say which check:
   NonFiniteState (NaN or Inf), DensityOutOfWindow, ParticleLeftDomain, TimeStepCollapse.
+- MissingExtra (an ImportError and a ValueError): a feature whose optional extra is not
+  installed; the message is one line with the ``pip install`` that fixes it
+  (sphysics_rough.extras).
 """
 from __future__ import annotations
 
@@ -16,6 +19,10 @@ import re
 
 class ConfigError(ValueError):
     """Bad input: a parameter, a size or a combination that the core refuses."""
+
+
+class MissingExtra(ImportError, ValueError):
+    """A feature needs an optional extra that is not installed (one line: which pip install)."""
 
 
 class SimulationError(RuntimeError):

@@ -28,7 +28,7 @@ from xml.sax.saxutils import quoteattr
 
 import h5py
 
-from .. import cli
+from .. import cli, extras
 from . import io
 
 XDMF_NAME = "particles.xdmf"
@@ -127,10 +127,7 @@ def write_vtk(run_dir: str | Path) -> Path:
     """One VTU file per snapshot in RUN/vtk/ (meshio: points and vertex cells, every field as point
     data, the particle id among them; 2D positions (x, z) as (x, 0, z), z up) and RUN/particles.pvd, the ParaView collection
     that gives each file its time. Needs the optional meshio (pip install 'sphysics_rough[vtk]')."""
-    try:
-        import meshio
-    except ImportError:
-        raise ValueError("--vtk needs meshio, an optional extra: pip install 'sphysics_rough[vtk]'") from None
+    meshio = extras.module("meshio", "vtk", "export --vtk (VTU files)")
     import numpy as np
     run_dir = Path(run_dir)
     snaps = io.list_snapshots(run_dir)

@@ -20,6 +20,7 @@ import h5py
 import numpy as np
 import pandas as pd
 
+from .. import extras
 from ..core import io, probes as probe_files
 from ..core.probes import ProbeData
 from ..errors import ConfigError
@@ -129,11 +130,8 @@ class Run:
     def probe_dataset(self, kind: str = "velocity"):
         """One probe kind's group of probes.h5 as a labelled xarray Dataset (coordinates time and
         probe, positions as coordinates, CF units); needs the [xarray] extra."""
-        try:
-            import xarray as xr
-        except ImportError:
-            raise ImportError("Run.probe_dataset needs xarray and h5netcdf: pip install 'sphysics_rough[xarray]'") \
-                from None
+        extras.require("xarray", "Run.probe_dataset")
+        import xarray as xr
         path = probe_files.probes_path(self.folder)
         if not path.is_file():
             raise FileNotFoundError(f"no probe file {path}: the case defines no [probes]")

@@ -30,6 +30,7 @@ from typing import Callable, Iterable
 
 import pandas as pd
 
+from .. import extras
 from ..core import io
 from ..instruments import metrics
 from ..model.config import CaseConfig
@@ -254,7 +255,7 @@ def _run_job_as_rank(job: Job) -> dict:
     """One rank of a job launched on several (by _run_on_ranks): every rank builds the case and
     runs its block; rank 0 prepares the folder, computes the metrics from the files and writes the
     row. (A job on ranks starts again from the beginning after a kill: no resume of its attempt.)"""
-    from mpi4py import MPI
+    MPI = extras.module("mpi4py.MPI", "mpi", "a sweep with --ranks")
     from ..core._binding import set_num_threads
     from ..core.simulation import Simulation
 
@@ -389,11 +390,8 @@ def available_cores() -> int:
 def dask_client(scheduler: str | None = None, workers: int | None = None, threads: int = 1):
     """A dask.distributed Client: on the cluster at ``scheduler``, or on a new LocalCluster of
     ``workers`` single-threaded worker processes (default: cores // threads)."""
-    try:
-        from distributed import Client, LocalCluster
-    except ImportError:
-        raise ValueError("sweeps run on Dask, which is an optional extra: pip install "
-                         "'sphysics_rough[sweep]' (tools/setup.sh installs it)") from None
+    extras.require("sweep", "sweeps and calibration (on Dask)")
+    from distributed import Client, LocalCluster
 
     if scheduler:
         try:

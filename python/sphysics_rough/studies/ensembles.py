@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .. import cli
+from .. import cli, extras
 from ..instruments import metrics
 
 MEMBER_AXIS = "flow.realisation"
@@ -110,6 +110,7 @@ def resolved_difference(a, b, *, confidence: float = 0.95) -> tuple[float, float
 def load_points(sweep_dirs: list[Path], labels: list[str] | None = None, table: str = "results") -> dict:
     """label -> that point's finished members (rows of the sweep table, with run_dir), for every
     point of every sweep folder (a folder with several points gives one label per point)."""
+    extras.module("pyarrow", "sweep", "reading a sweep's Parquet table")
     points: dict[str, pd.DataFrame] = {}
     names: list[str] = []
     for folder in sweep_dirs:

@@ -48,12 +48,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from .. import cli
+from .. import cli, extras
 from ..core import io, resources
 from ..instruments import metrics
 from . import engine as studies
 from .ensembles import MEMBER_AXIS, ensemble_frame
 from ..model.cases import load_case
+from ..model import key_names
 from ..model.config import CaseConfig, check_overrides_apply
 
 try:  # Python >= 3.11
@@ -61,8 +62,9 @@ try:  # Python >= 3.11
 except ModuleNotFoundError:  # pragma: no cover
     import tomli as tomllib
 
-# names used in the issue tracker and the literature for the case file's real names
-ALIASES = {"roughness.cd": "bed.drag_cd", "bed.cd": "bed.drag_cd"}
+# names used in the issue tracker and the literature for the case file's real names (valid
+# wherever a parameter is named: model/key_names.py)
+ALIASES = key_names.ALIASES
 SECTIONS = ("geometry", "physics", "time", "bed", "flow")
 TOP_LEVEL = ("name", "description", "dim")
 RESULT_FILE = studies.RESULT_FILE
@@ -82,15 +84,16 @@ def parameter_names() -> list[str]:
 def resolve_name(name: str) -> str:
     """The case file's dotted name for ``name`` (aliases resolved); ValueError listing the valid
     names if there is none."""
-    name = ALIASES.get(name.strip(), name.strip())
+    name = key_names.canonical(name.strip())
     valid = parameter_names()
     if name in valid or name == "case":
         return name
     section = name.split(".")[0]
+    hint = key_names.did_you_mean(name, valid + ["case"])
     if section in SECTIONS:
         inside = [v.split(".", 1)[1] for v in valid if v.startswith(section + ".")]
-        raise ValueError(f"unknown parameter {name!r}: valid names in [{section}] are {', '.join(inside)}")
-    raise ValueError(f"unknown parameter {name!r}: valid names are 'case', {', '.join(valid)} "
+        raise ValueError(f"unknown parameter {name!r}: {hint}valid names in [{section}] are {', '.join(inside)}")
+    raise ValueError(f"unknown parameter {name!r}: {hint}valid names are 'case', {', '.join(valid)} "
                      f"(aliases: {', '.join(f'{a} = {b}' for a, b in ALIASES.items())})")
 
 
@@ -247,6 +250,7 @@ def sweep(case: str | CaseConfig | None, grid: dict[str, list], *, fixed: dict |
     Every row records the code that made it (``version``, ``commit``). A recorded row that other
     code made is kept, and the sweep says so (one line on stderr, ``attrs["other_code"]`` its
     count), unless ``rerun_changed``: then such runs are run again with this code."""
+    extras.require("sweep", "a sweep (its tables are Parquet, its runs Dask tasks)")
     if not (0.0 <= average_fraction < 1.0):
         raise ValueError(f"average_fraction = {average_fraction!r} is out of range: must be in [0, 1)")
     if threads < 1:
