@@ -183,18 +183,19 @@ class _Ranks:
 _RANKS: _Ranks | None = None
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
     """The command line; an unexpected internal error is one line (exit code 1) unless --debug
     or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback. Under mpirun (or srun) with several ranks
-    the run is split over them (docs/parallel.md)."""
+    the run is split over them (docs/parallel.md). ``parser``: the subparser of ``sphysics-rough
+    run`` to fill (its usage lines say so), else the module's own (python -m sphysics_rough.case)."""
     as_program = argv is None
     try:
-        return _main_on_ranks(sys.argv[1:] if argv is None else list(argv))
+        return _main_on_ranks(sys.argv[1:] if argv is None else list(argv), build_parser(parser))
     finally:
         cli.ignore_interrupts_at_exit(as_program)
 
 
-def _main_on_ranks(argv: list[str]) -> int:
+def _main_on_ranks(argv: list[str], ap: argparse.ArgumentParser) -> int:
     global _RANKS
     debug = "--debug" in argv or os.environ.get("SPHYSICS_ROUGH_DEBUG", "") not in ("", "0")
     if launched_ranks() > 1 and _RANKS is None:
@@ -206,7 +207,7 @@ def _main_on_ranks(argv: list[str]) -> int:
         if _RANKS.rank != 0:   # the other ranks: no messages, no files of their own
             sys.stdout = open(os.devnull, "w")
         try:
-            status = _main_on_ranks(argv)
+            status = _main_on_ranks(argv, ap)
         except BaseException:
             # an error on one rank must not leave the others waiting in a collective
             if not _RANKS.told:
@@ -218,7 +219,7 @@ def _main_on_ranks(argv: list[str]) -> int:
         _RANKS.abort_if_stranded()
         return status
     try:
-        return _main([a for a in argv if a != "--debug"])
+        return _main([a for a in argv if a != "--debug"], ap)
     except KeyboardInterrupt:
         # Ctrl-C outside the run (while the case is built, or during the export after it): the run's
         # own handling (a checkpoint at a step boundary) starts with its first file
@@ -237,10 +238,10 @@ def _main_on_ranks(argv: list[str]) -> int:
         return 1
 
 
-def _main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case",
-                                 description="Run an SPH case: a packaged one by name (see --list) or a case .toml; "
-                                             "continue a stopped or finished run with --resume RUN_DIR.")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The case runner's command line (``ap``: the subparser of ``sphysics-rough run`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.case", "Run an SPH case: a packaged one by name (see --list) or a "
+                    "case .toml; continue a stopped or finished run with --resume RUN_DIR.")
     cli.add_version(ap)
     ap.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
@@ -262,6 +263,10 @@ def _main(argv: list[str]) -> int:
                     help="continue the run in RUN_DIR from its last checkpoint (bitwise as if uninterrupted)")
     ap.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
                     help="wall seconds between checkpoints (0: at every output; default time.checkpoint_every)")
+    return ap
+
+
+def _main(argv: list[str], ap: argparse.ArgumentParser) -> int:
     args = ap.parse_args(argv)
     _check_flags(ap, args)
     if args.list:
@@ -474,14 +479,14 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
         status = 1
     except checkpoint.RunInterrupted as exc:
         _ranks_finished()
-        print(f"run interrupted: {exc}\nresume with: python -m sphysics_rough.case {resume_hint}",
-              file=sys.stderr)
+        print(f"run interrupted: {exc}\nresume with: {cli.command_line('run', resume_hint)}", file=sys.stderr)
         return checkpoint.exit_code(exc.signum)
     except OSError as exc:   # disk full, a file-size or quota limit, the folder removed under the run
         ckpt = checkpoint.checkpoint_path(run_dir)
         print(f"run stopped: cannot write its outputs to {run_dir} ({exc.strerror or exc}); every file "
-              f"already there is complete" + (f"; after freeing space, resume with: python -m sphysics_rough.case "
-                                              f"{resume_hint}" if ckpt.is_file() else ""), file=sys.stderr)
+              f"already there is complete" + (f"; after freeing space, resume with: "
+                                              f"{cli.command_line('run', resume_hint)}" if ckpt.is_file() else ""),
+              file=sys.stderr)
         if probes._BROKEN_FILES:
             # HDF5 crashes the interpreter's clean-up when it closes a file whose writes failed;
             # every other file is closed and complete, so end the process here

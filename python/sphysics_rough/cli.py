@@ -8,13 +8,51 @@ the quotes may be left out where nothing else could be meant.
 from __future__ import annotations
 
 import argparse
+import difflib
 import math
+import re
 import signal
 
 try:
     import tomllib
 except ModuleNotFoundError:   # Python 3.10
     import tomli as tomllib
+
+
+#: the console command; hints that name a command give it in this form (``sphysics-rough run ...``)
+PROG = "sphysics-rough"
+
+
+def command_line(subcommand: str, *args: str) -> str:
+    """A command as a hint prints it: ``sphysics-rough SUBCOMMAND ARGS``."""
+    return " ".join([PROG, subcommand, *map(str, args)])
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse's parser, whose answer to an unknown option names the nearest ones
+    (``--untl``: did you mean --until?); its subparsers are of this class too."""
+
+    def error(self, message: str):
+        found = re.match(r"unrecognized arguments: (.*)", message)
+        if found:
+            known = [o for a in self._actions for o in a.option_strings if o.startswith("--")]
+            words = [w.split("=", 1)[0] for w in found.group(1).split() if w.startswith("-")]
+            near = [m for w in words for m in difflib.get_close_matches(w, known, n=1, cutoff=0.7)]
+            if near:
+                message += f" (did you mean {' or '.join(near)}?)"
+        super().error(message)
+
+
+def parser(ap: argparse.ArgumentParser | None, prog: str, description: str, **kwargs) -> argparse.ArgumentParser:
+    """A subcommand's parser: ``ap`` (its subparser of ``sphysics-rough``, whose usage line says
+    ``sphysics-rough NAME``) given the description, or a new one named ``prog`` (the module's own
+    command line, ``python -m sphysics_rough.MODULE``)."""
+    if ap is None:
+        return Parser(prog=prog, description=description, **kwargs)
+    ap.description = description
+    if "formatter_class" in kwargs:
+        ap.formatter_class = kwargs["formatter_class"]
+    return ap
 
 
 def ignore_interrupts_at_exit(as_program: bool) -> None:

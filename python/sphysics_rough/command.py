@@ -13,18 +13,25 @@ with a subcommand per job. Each subcommand is its module's own command line, so
     sphysics-rough warmstarts       the packaged developed states (--warm-start)
     sphysics-rough describe [KEY]   the case keys: type, unit, default, range, meaning
 
+The parser is argparse's: one subparser per subcommand, filled by its module's
+``build_parser`` (so ``sphysics-rough run --help`` says ``usage: sphysics-rough run ...``), and
+only for the subcommand given: ``--version`` and ``--help`` import nothing beyond this module and
+the version (no numpy, pandas or Fortran core: the package's names load on first use).
+``sphysics-rough completion bash`` prints a completion script made from the whole tree.
+
 A first word that is neither a subcommand, an option, a packaged case nor a case file (a typo:
-``swep``) is answered with the nearest names, exit status 2, instead of being run as a case.
-``--version`` and ``--help`` import nothing beyond this module and the version (no numpy, pandas
-or Fortran core: the package's names load on first use).
+``swep``) is answered with the nearest names, exit status 2, instead of being run as a case; an
+optional extra that a subcommand needs and does not find is one line naming its ``pip install``.
 """
 from __future__ import annotations
 
+import argparse
 import difflib
 import importlib
 import sys
 from pathlib import Path
 
+from . import cli
 from .version import __version__
 
 #: subcommand -> (module, one line)
@@ -39,16 +46,28 @@ SUBCOMMANDS = {
     "export": ("core.export", "write a run's snapshots for ParaView/VisIt (XDMF, VTK)"),
     "warmstarts": ("model.warmstart", "list the packaged developed states that --warm-start starts from"),
     "describe": ("describe", "what a case key means: type, unit, default, range (--json-schema: for editors)"),
+    "completion": ("completion", "print a shell completion script (bash, zsh): subcommands, options, case names"),
 }
 
 
+def parser(load=()) -> argparse.ArgumentParser:
+    """The command's parser: a subparser per subcommand; those named in ``load`` (or all, for
+    ``load="all"``) filled with their module's options (importing the module), the others bare."""
+    ap = cli.Parser(prog=cli.PROG, description="sphysics_rough: SPH of turbulent open-channel flow "
+                                 "over a rough bed.", epilog=f"`{cli.PROG} SUBCOMMAND --help` shows its options; "
+                                 f"`{cli.PROG} CASE ...` is `run CASE ...`.")
+    ap.add_argument("--version", action="version", version=f"{cli.PROG} {__version__}")
+    sub = ap.add_subparsers(dest="subcommand", metavar="SUBCOMMAND", title="subcommands")
+    ap.subcommands = {}   # name -> its subparser
+    for name, (module, text) in SUBCOMMANDS.items():
+        child = ap.subcommands[name] = sub.add_parser(name, help=text, description=text)
+        if load == "all" or name in load:
+            importlib.import_module(f".{module}", __package__).build_parser(child)
+    return ap
+
+
 def usage() -> str:
-    width = max(map(len, SUBCOMMANDS))
-    lines = ["usage: sphysics-rough [--version] SUBCOMMAND [ARGS ...]", "",
-             "sphysics_rough: SPH of turbulent open-channel flow over a rough bed.", "", "subcommands:"]
-    lines += [f"  {name:<{width}}  {text}" for name, (_, text) in SUBCOMMANDS.items()]
-    lines += ["", "`sphysics-rough SUBCOMMAND --help` shows its options; `sphysics-rough CASE ...` is `run CASE ...`."]
-    return "\n".join(lines)
+    return parser().format_help()
 
 
 def _is_case(word: str) -> bool:
@@ -80,17 +99,15 @@ def main(argv: list[str] | None = None) -> int:
         return _dispatch(sys.argv[1:] if argv is None else list(argv))
     finally:
         if as_program:
-            from .cli import ignore_interrupts_at_exit
-            ignore_interrupts_at_exit(True)
+            cli.ignore_interrupts_at_exit(True)
 
 
 def _dispatch(argv: list[str]) -> int:
-    if not argv or argv[0] in ("-h", "--help"):
-        print(usage())
-        return 0
-    if argv[0] == "--version":
-        print(f"sphysics-rough {__version__}")
-        return 0
+    if not argv or argv[0] in ("-h", "--help", "--version"):
+        try:
+            parser().parse_args(argv or ["--help"])
+        except SystemExit as exc:   # (help and version print and exit: here they return)
+            return int(exc.code or 0)
     if argv[0] in SUBCOMMANDS:
         name, rest = argv[0], argv[1:]
     elif argv[0].startswith("-") or _is_case(argv[0]):
@@ -99,4 +116,12 @@ def _dispatch(argv: list[str]) -> int:
         print(unknown_word(argv[0]), file=sys.stderr)
         return 2
     module = importlib.import_module(f".{SUBCOMMANDS[name][0]}", __package__)
-    return int(module.main(rest) or 0)
+    try:   # the subcommand's own subparser (prog "sphysics-rough NAME"), filled by its module
+        return int(module.main(rest, parser=parser().subcommands[name]) or 0)
+    except ImportError as exc:
+        from . import extras
+        hint = extras.hint_for(exc)
+        if hint is None:
+            raise
+        print(f"{cli.PROG} {name}: {hint}", file=sys.stderr)
+        return 2

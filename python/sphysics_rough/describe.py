@@ -42,20 +42,25 @@ def unknown(name: str) -> str:
     return f"{PROG}: no case key {name!r}: {hint}(`{PROG}` lists every key)"
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough describe`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.describe", "What a case key means: type, unit, default, allowed "
+                    "values and the geometries it applies to (from the schema).")
+    cli.add_version(ap)
+    ap.add_argument("key", nargs="?", help="a dotted key (geometry.dx), a section (bed) or nothing: all keys")
+    ap.add_argument("--json-schema", action="store_true", help="print the JSON Schema of a case file and exit")
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
     try:
-        return _main(argv)
+        return _main(argv, build_parser(parser))
     except BrokenPipeError:   # (`describe | head`: the reader has what it wanted)
         sys.stdout = open(os.devnull, "w")
         return 0
 
 
-def _main(argv: list[str] | None) -> int:
-    ap = argparse.ArgumentParser(prog=PROG, description="What a case key means: type, unit, default, allowed "
-                                 "values and the geometries it applies to (from the schema).")
-    cli.add_version(ap)
-    ap.add_argument("key", nargs="?", help="a dotted key (geometry.dx), a section (bed) or nothing: all keys")
-    ap.add_argument("--json-schema", action="store_true", help="print the JSON Schema of a case file and exit")
+def _main(argv: list[str] | None, ap: argparse.ArgumentParser) -> int:
     args = ap.parse_args(argv)
     if args.json_schema:
         if args.key:
@@ -76,6 +81,8 @@ def _main(argv: list[str] | None) -> int:
     if entry is None:
         print(unknown(key), file=sys.stderr)
         return 2
+    if entry.name != key:
+        print(f"({key} is another name of {entry.name})")
     print(entry.text())
     return 0
 

@@ -162,14 +162,19 @@ def write_vtk(run_dir: str | Path) -> Path:
     return pvd
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.core.export", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough export`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.core.export", __doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_version(ap)
     ap.add_argument("run", type=Path, help="a run folder (with snapshots/)")
     ap.add_argument("--vtk", action="store_true",
                     help="also write VTU files (RUN/vtk/*.vtu) and their collection RUN/particles.pvd (needs meshio)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    args = build_parser(parser).parse_args(argv)
     try:
         paths = [write_xdmf(args.run)] + ([write_vtk(args.run)] if args.vtk else [])
     except (ValueError, OSError) as exc:

@@ -823,15 +823,20 @@ def write_report(run: str | Path, t_from: float | None = None, out_dir: str | Pa
     return files + [target / "report.md", target / "report.json", target / "probe_means.csv"]
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.instruments.report",
-                                 description="Instrument figures and a measured-vs-simulated table of a run.")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough report`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.instruments.report",
+                    "Instrument figures and a measured-vs-simulated table of a run.")
     cli.add_version(ap)
     ap.add_argument("run", type=Path, help="run folder (with case.toml and probes.h5) or its probes.h5")
     ap.add_argument("--from", dest="t_from", type=float, default=None,
                     help="average from this time [s] (default: the second half of the samples)")
     ap.add_argument("--out", type=Path, default=None, help="folder for the outputs (default: the run folder)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    args = build_parser(parser).parse_args(argv)
     try:
         files = write_report(args.run, args.t_from, args.out)
     except (ValueError, FileNotFoundError) as exc:

@@ -113,9 +113,9 @@ def verdict(cfg: CaseConfig, diag: pd.DataFrame, average_from: float, table: pd.
     if not reasons:
         return {**out, "steady": True, "verdict": f"steady over the averaging window {window} (steady since "
                                                   f"t = {since:.4g} s; U changes by {100 * change:+.2f} % across it)"}
-    hint = (f"steady from t = {since:.4g} s: average from there, e.g. python -m sphysics_rough.instruments.report RUN "
+    hint = (f"steady from t = {since:.4g} s: average from there, e.g. sphysics-rough report RUN "
             f"--from {since:.4g}" if since is not None
-            else "run longer: --resume RUN --until T")
+            else "run longer: sphysics-rough run --resume RUN --until T")
     return {**out, "verdict": f"not steady over the averaging window {window}: " + "; ".join(reasons)
                               + f" (steady means < {100 * STEADY_CHANGE:g} % and < {100 * STEADY_USTAR:g} %; {hint})"}
 

@@ -160,14 +160,18 @@ def describe(cfg) -> str:
             f"code {info.get('version', '?')} {info.get('commit', '') or ''}); the clock starts at 0")
 
 
-def main(argv: list[str] | None = None) -> int:
-    """`sphysics-rough warmstarts`: the packaged states, one line each."""
-    import argparse
-    ap = argparse.ArgumentParser(prog="sphysics-rough warmstarts",
-                                 description="List the packaged warm starts (developed states; flow.warm_start = "
-                                             "'library' or --warm-start picks the one of a run's case, dim and dx).")
+def build_parser(ap=None):
+    """The command line (``ap``: the subparser of ``sphysics-rough warmstarts`` to fill)."""
+    from .. import cli
+    ap = cli.parser(ap, "python -m sphysics_rough.model.warmstart", "List the packaged warm starts (developed "
+                    "states; flow.warm_start = 'library' or --warm-start picks the one of a run's case, dim and dx).")
     ap.add_argument("--verbose", action="store_true", help="also the command that made each and its case")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None, parser=None) -> int:
+    """`sphysics-rough warmstarts`: the packaged states, one line each."""
+    args = build_parser(parser).parse_args(argv)
     entries = library_entries()
     if not entries:
         print(f"no warm starts in {library_dir()}")
@@ -179,3 +183,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"{'':28s} made by: {e.get('made_by', '')}\n{'':28s} code {e.get('version', '')} "
                   f"{e.get('commit', '')}, {e.get('created', '')}")
     return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -21,6 +21,7 @@ objective.png|pdf.
 """
 from __future__ import annotations
 
+import argparse
 import contextlib
 import math
 import sys
@@ -33,7 +34,7 @@ import pandas as pd
 from .. import cli
 from ..core import io
 from .engine import dask_client
-from .sweep import build_parser, resolve_name, sweep, write_table_files
+from .sweep import add_study_options, resolve_name, sweep, write_table_files
 
 # Table 3.1: condition 4 is decelerating, not uniform (data/flume_conditions.csv, usable = no)
 USABLE_CONDITIONS = (1, 2, 3, 5, 6, 7, 8)
@@ -216,9 +217,11 @@ def _parse_conditions(text: str, what: str) -> list[int]:
         raise ValueError(f"{what} = {text!r} is not allowed: give condition numbers, e.g. 2,8") from None
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = build_parser("python -m sphysics_rough.studies.calibrate",
-                      "Calibrate a case parameter on some Table 3.1 conditions and predict the others.")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line of a calibration (``ap``: the subparser of ``sphysics-rough calibrate``)."""
+    ap = add_study_options(cli.parser(ap, "python -m sphysics_rough.studies.calibrate",
+                                      "Calibrate a case parameter on some Table 3.1 conditions and predict the "
+                                      "others."))
     ap.add_argument("--conditions", default="2,8", help="conditions to calibrate on (default 2,8)")
     ap.add_argument("--predict", default=None, help="conditions to predict (default: the other usable ones)")
     ap.add_argument("--param", default="bed.drag_cd", help="the parameter (dotted name, default bed.drag_cd)")
@@ -228,6 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--metric", default="bulk_u_error", help="metric whose RMS is minimised (default bulk_u_error)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="an override for every run (repeatable)")
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    ap = build_parser(parser)
     args = ap.parse_args(argv)
     for flag, value in (("--threads", args.threads), ("--workers", args.workers), ("--points", args.points),
                         ("--rounds", args.rounds)):

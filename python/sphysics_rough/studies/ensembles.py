@@ -201,9 +201,10 @@ def figure(points: dict[str, pd.DataFrame], path: Path, t_from: float | None = N
     return save_figure(fig, path)
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.studies.ensembles",
-                                 description="Compare the ensembles of sweep folders (sweep --members N).")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough ensembles`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.studies.ensembles",
+                    "Compare the ensembles of sweep folders (sweep --members N).")
     cli.add_version(ap)
     ap.add_argument("sweeps", nargs="+", type=Path, help="sweep folders run with --members")
     ap.add_argument("--labels", nargs="+", default=None, help="one label per ensemble point")
@@ -212,6 +213,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--from", dest="t_from", type=float, default=None,
                     help="start of the figure's profile window [s] (default: half of each run)")
     ap.add_argument("--figure", type=Path, default=None, help="U(t) and the profiles (PATH.png, PATH.pdf)")
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    ap = build_parser(parser)
     args = ap.parse_args(argv)
     if not 0.0 < args.confidence < 1.0:
         ap.error(f"--confidence {args.confidence} is out of range: must be in (0, 1)")

@@ -227,21 +227,26 @@ Companion overrides (`extra`) keep the other limits satisfied, e.g. c0 raised wi
 """
 
 
-def main(argv=None) -> int:
-    """``sphysics-rough stability [--out FILE]``: every edge, one after the other, on one thread;
-    prints each outcome and writes the table (tools/stability_table.py writes docs/stability.md)."""
-    import argparse
-    import platform
-    import time
+def build_parser(ap=None):
+    """The command line (``ap``: the subparser of ``sphysics-rough stability`` to fill)."""
     from pathlib import Path
 
     from .. import cli
-    from ..core import io
-    ap = argparse.ArgumentParser(prog="sphysics-rough stability", description="Runs every stability edge "
-                                 "(extreme parameter values) and writes the table of outcomes.")
+    ap = cli.parser(ap, "python -m sphysics_rough.studies.stability", "Runs every stability edge (extreme "
+                    "parameter values) and writes the table of outcomes.")
     cli.add_version(ap)
     ap.add_argument("--out", type=Path, default=Path("stability.md"), help="the table (markdown)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None, parser=None) -> int:
+    """``sphysics-rough stability [--out FILE]``: every edge, one after the other, on one thread;
+    prints each outcome and writes the table (tools/stability_table.py writes docs/stability.md)."""
+    import platform
+    import time
+
+    from ..core import io
+    args = build_parser(parser).parse_args(argv)
     outcomes = []
     t0 = time.perf_counter()
     for edge in EDGES:

@@ -489,8 +489,8 @@ def load_sweep_file(path: str | Path) -> dict:
     return data
 
 
-def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=prog, description=description)
+def add_study_options(ap: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    """The options sweep and calibrate share: the case variant, times, where and how runs execute."""
     cli.add_version(ap)
     cli.add_variant_options(ap)
     ap.add_argument("--until", type=float, default=None, help="simulated end time of every run [s]")
@@ -510,8 +510,9 @@ def build_parser(prog: str, description: str) -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = build_parser("python -m sphysics_rough.studies.sweep", "Sweep case parameters on Dask.")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line of a sweep (``ap``: the subparser of ``sphysics-rough sweep`` to fill)."""
+    ap = add_study_options(cli.parser(ap, "python -m sphysics_rough.studies.sweep", "Sweep case parameters on Dask."))
     ap.add_argument("case", nargs="?", help="case name or .toml path (or a 'case' grid axis)")
     ap.add_argument("--file", type=Path, default=None, help="a TOML sweep file (options, [grid], [set])")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=V1,V2,...",
@@ -527,6 +528,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--refresh-metrics", action="store_true",
                     help="compute the metrics of the recorded runs again (a metric added since they ran)")
     ap.add_argument("--no-figures", action="store_true", help="no figures")
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    ap = build_parser(parser)
     args = ap.parse_args(argv)
     for flag, value in (("--threads", args.threads), ("--ranks", args.ranks), ("--workers", args.workers),
                         ("--members", args.members)):

@@ -222,13 +222,12 @@ def write_report(table: pd.DataFrame, out: Path) -> list[Path]:
     return [out / "tradeoff.csv", out / "tradeoff.md"] + plot_pareto(table, out / "tradeoff_pareto")
 
 
-def main(argv: list[str] | None = None) -> int:
-    argv = sys.argv[1:] if argv is None else argv
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.studies.tradeoff",
-                                 description="Speed against accuracy: runs the Cartesian product of the model "
-                                             "choices given, each its own one-thread subprocess, and writes "
-                                             "OUT/tradeoff.csv|md and the Pareto figure OUT/tradeoff_pareto.png|pdf.",
-                                 formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough tradeoff`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.studies.tradeoff",
+                    "Speed against accuracy: runs the Cartesian product of the model choices given, each its own "
+                    "one-thread subprocess, and writes OUT/tradeoff.csv|md and the Pareto figure "
+                    "OUT/tradeoff_pareto.png|pdf.", formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     cli.add_version(ap)
     ap.add_argument("case", help="a rough-channel case (e.g. condition8)")
     ap.add_argument("--dx", type=float, nargs="+", default=[0.01, 0.008, 0.00625, 0.005],
@@ -242,6 +241,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--output-every", type=float, default=0.25, help="snapshot interval [s]")
     ap.add_argument("--out", type=Path, default=None, help="study folder (default: runs/tradeoff-CASE)")
     ap.add_argument("--report-only", action="store_true", help="only rebuild the table and figure from the runs done")
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else argv
+    ap = build_parser(parser)
     args = ap.parse_args(argv)
     out = args.out or Path("runs") / f"tradeoff-{args.case}"
     choices = [Choice(dx=dx, dim=dim, kernel=k, closure=c, bed=b)
