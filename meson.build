@@ -130,6 +130,7 @@ py.install_sources(
   'python/sphysics_rough/describe.py',
   'python/sphysics_rough/errors.py',
   'python/sphysics_rough/extras.py',
+  'python/sphysics_rough/run_log.py',
   'python/sphysics_rough/version.py',
   'python/sphysics_rough/extras.py',
   'docs/reference/case.schema.json',   # the JSON Schema of a case file, for editors (tools/gen_case_reference.py)

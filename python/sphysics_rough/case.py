@@ -12,13 +12,14 @@ import argparse
 import contextlib
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
 
 from .core import checkpoint, export, io, probes, resources
 from .core.ranks import launched_ranks
-from . import cli, extras
+from . import cli, extras, run_log
 from .instruments import plotting, uniform_flow
 from .core._binding import SimulationError
 from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
@@ -266,12 +267,36 @@ def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.Argument
     return ap
 
 
+#: the console lines of this command (RUN/run.log, sphysics_rough.run_log) and its command line
+_LOG: tuple[run_log.RunLog, str] | None = None
+
+
 def _main(argv: list[str], ap: argparse.ArgumentParser) -> int:
+    global _LOG
     args = ap.parse_args(argv)
     _check_flags(ap, args)
     if args.list:
         print(case_list())
         return 0
+    with run_log.capture() as log:   # (written to RUN/run.log once the run folder is taken)
+        _LOG = (log, f"{ap.prog} {shlex.join(argv)}")
+        try:
+            return _run_command(ap, args)
+        finally:
+            _LOG = None
+
+
+def _open_log(run_dir: Path, resumed: bool) -> None:
+    """RUN/run.log from here on (with the lines printed so far); a folder it cannot be written
+    to is the run's own error to report, not the log's."""
+    if _LOG is not None:
+        try:
+            _LOG[0].open(run_dir, resumed=resumed, command=_LOG[1])
+        except OSError:
+            pass
+
+
+def _run_command(ap: argparse.ArgumentParser, args) -> int:
     if args.resume is not None:
         if _RANKS is not None and _RANKS.rank != 0:
             return _follow_resume(args)
@@ -333,6 +358,7 @@ def _start_run(args, cfg: CaseConfig, sim: Simulation, run_dir: Path) -> int:
         p.unlink()
     if args.overwrite:
         checkpoint.checkpoint_path(run_dir).unlink(missing_ok=True)
+    _open_log(run_dir, resumed=False)
     print(f"{cfg.name}: {sim.n_particles} particles ({sim.initial.n_fluid} fluid), dim {cfg.dim}, "
           f"dx = {cfg.geometry.dx:g} m, h = {cfg.h:.4g} m, c0 = {cfg.c0:.3g} m/s -> {run_dir}")
     if cfg.flow.warm_start:
@@ -454,6 +480,7 @@ def ckpt_name(ckpt: dict) -> str:
 def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) -> int:
     cfg = sim.config
     output_every = schedule.output_every if args.output_every is None else args.output_every
+    _open_log(run_dir, resumed=True)
     print(f"{cfg.name}: resuming {run_dir} at t = {sim.time:.6g} s, step {sim.step} "
           f"({sim.n_particles} particles) -> until t = {until:g} s")
     if _RANKS is not None:
