@@ -119,6 +119,21 @@ py.extension_module('_core',
   subdir: 'sphysics_rough',
   install: true)
 
+# the commit the package is built from, baked in at configure time (sphysics_rough/_build_info.py):
+# an installed wheel is no git checkout, so sphysics_rough.version.commit() reads it from there
+git = find_program('git', required: false)
+build_commit = ''
+if git.found()
+  described = run_command(git, '-C', meson.project_source_root(), 'describe', '--always', '--dirty', '--abbrev=12',
+                          check: false)
+  if described.returncode() == 0
+    build_commit = described.stdout().strip()
+  endif
+endif
+configure_file(input: 'python/sphysics_rough/_build_info.py.in', output: '_build_info.py',
+  configuration: {'COMMIT': build_commit},
+  install: true, install_dir: py.get_install_dir() / 'sphysics_rough')
+
 # the package, one install per layer subpackage (docs/architecture.md)
 py.install_sources(
   'python/sphysics_rough/__init__.py',

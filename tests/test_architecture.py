@@ -10,7 +10,7 @@ PKG = Path(__file__).resolve().parents[1] / "python" / "sphysics_rough"
 #: a layer may import the layers after it in this list, never those before it
 LAYERS = ["", "studies", "legacy", "instruments", "core", "model"]   # "" = the top-level command modules
 BOTTOM = {"errors", "version", "cli", "extras"}                                 # top-level modules every layer may use
-GENERATED = {"_fortran", "_core"}                                     # the f90wrap and f2py modules
+GENERATED = {"_fortran", "_core", "_build_info"}                      # the f90wrap and f2py modules, meson's build info
 
 
 def _modules(root: Path = PKG) -> dict[str, Path]:

@@ -30,5 +30,7 @@ pip_install() { .venv/bin/python -m pip install -q "$@" 2>&1 | { grep -v "is ign
 export PATH="$PWD/.venv/bin:$PATH"   # meson-python finds meson and ninja on PATH
 pip_install --upgrade pip
 pip_install meson-python meson ninja "numpy>=2.0" "f90wrap==0.3.0"
-pip_install --no-build-isolation -e ".[test]"
+# the local build is tuned for this CPU (-march=native, bitwise as the portable one; the project's
+# benchmarks use it); a wheel (pip wheel ., python -m build) is portable unless -Dnative=true asks
+pip_install --no-build-isolation -Csetup-args=-Dnative=true -e ".[test]"
 .venv/bin/python -c "import sphysics_rough; print('sphysics_rough', sphysics_rough.__version__, 'ready')"
