@@ -66,10 +66,6 @@ def parser(load=()) -> argparse.ArgumentParser:
     return ap
 
 
-def usage() -> str:
-    return parser().format_help()
-
-
 def _is_case(word: str) -> bool:
     """Whether `word` is what `run` takes as its case: a packaged case's name or a case file."""
     if word.endswith(".toml") or "/" in word or Path(word).is_file():
