@@ -977,7 +977,7 @@ def test_ctrl_c_outside_the_run_is_one_line_and_exit_130(monkeypatch, capsys):
     Simulation.run and its checkpointing signal handling): one line, exit 130, no traceback."""
     from sphysics_rough import case
 
-    def interrupted(argv):
+    def interrupted(*args):   # (argv, parser)
         raise KeyboardInterrupt
     monkeypatch.setattr(case, "_main", interrupted)
     assert case.main(["condition8"]) == 130
