@@ -12,13 +12,14 @@ import argparse
 import contextlib
 import math
 import os
+import shlex
 import sys
 import time
 from pathlib import Path
 
 from .core import checkpoint, export, io, probes, resources
 from .core.ranks import launched_ranks
-from . import cli
+from . import cli, extras, run_log
 from .instruments import plotting, uniform_flow
 from .core._binding import SimulationError
 from .model.cases import available_cases, cases_dir, load_case  # noqa: F401  (the runner's API)
@@ -183,31 +184,31 @@ class _Ranks:
 _RANKS: _Ranks | None = None
 
 
-def main(argv: list[str] | None = None) -> int:
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
     """The command line; an unexpected internal error is one line (exit code 1) unless --debug
     or SPHYSICS_ROUGH_DEBUG=1 asks for its traceback. Under mpirun (or srun) with several ranks
-    the run is split over them (docs/parallel.md)."""
+    the run is split over them (docs/parallel.md). ``parser``: the subparser of ``sphysics-rough
+    run`` to fill (its usage lines say so), else the module's own (python -m sphysics_rough.case)."""
     as_program = argv is None
     try:
-        return _main_on_ranks(sys.argv[1:] if argv is None else list(argv))
+        return _main_on_ranks(sys.argv[1:] if argv is None else list(argv), build_parser(parser))
     finally:
         cli.ignore_interrupts_at_exit(as_program)
 
 
-def _main_on_ranks(argv: list[str]) -> int:
+def _main_on_ranks(argv: list[str], ap: argparse.ArgumentParser) -> int:
     global _RANKS
     debug = "--debug" in argv or os.environ.get("SPHYSICS_ROUGH_DEBUG", "") not in ("", "0")
     if launched_ranks() > 1 and _RANKS is None:
         try:
             _RANKS = _Ranks()
         except ImportError:
-            print("error: launched on several ranks, but mpi4py is missing: pip install mpi4py (tools/setup.sh "
-                  "installs it)", file=sys.stderr)
+            print(f"error: {extras.message('mpi', 'a run launched on several ranks', ['mpi4py'])}", file=sys.stderr)
             return 2
         if _RANKS.rank != 0:   # the other ranks: no messages, no files of their own
             sys.stdout = open(os.devnull, "w")
         try:
-            status = _main_on_ranks(argv)
+            status = _main_on_ranks(argv, ap)
         except BaseException:
             # an error on one rank must not leave the others waiting in a collective
             if not _RANKS.told:
@@ -219,7 +220,7 @@ def _main_on_ranks(argv: list[str]) -> int:
         _RANKS.abort_if_stranded()
         return status
     try:
-        return _main([a for a in argv if a != "--debug"])
+        return _main([a for a in argv if a != "--debug"], ap)
     except KeyboardInterrupt:
         # Ctrl-C outside the run (while the case is built, or during the export after it): the run's
         # own handling (a checkpoint at a step boundary) starts with its first file
@@ -229,15 +230,19 @@ def _main_on_ranks(argv: list[str]) -> int:
     except Exception as exc:   # (SystemExit passes)
         if debug:
             raise
+        hint = extras.hint_for(exc)
+        if hint:   # an optional extra's module missing: the pip install, not a bug
+            print(f"error: {hint}", file=sys.stderr)
+            return 2
         print(f"internal error: {type(exc).__name__}: {exc}\n(this is a bug, not your input: please report it "
               f"with the traceback that --debug prints)", file=sys.stderr)
         return 1
 
 
-def _main(argv: list[str]) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.case",
-                                 description="Run an SPH case: a packaged one by name (see --list) or a case .toml; "
-                                             "continue a stopped or finished run with --resume RUN_DIR.")
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The case runner's command line (``ap``: the subparser of ``sphysics-rough run`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.case", "Run an SPH case: a packaged one by name (see --list) or a "
+                    "case .toml; continue a stopped or finished run with --resume RUN_DIR.")
     cli.add_version(ap)
     ap.add_argument("--debug", action="store_true", help="print the traceback of an internal error")
     ap.add_argument("name", nargs="?", help="case name (see --list) or path to a case .toml")
@@ -259,11 +264,39 @@ def _main(argv: list[str]) -> int:
                     help="continue the run in RUN_DIR from its last checkpoint (bitwise as if uninterrupted)")
     ap.add_argument("--checkpoint-every", type=float, default=None, metavar="SECONDS",
                     help="wall seconds between checkpoints (0: at every output; default time.checkpoint_every)")
+    return ap
+
+
+#: the console lines of this command (RUN/run.log, sphysics_rough.run_log) and its command line
+_LOG: tuple[run_log.RunLog, str] | None = None
+
+
+def _main(argv: list[str], ap: argparse.ArgumentParser) -> int:
+    global _LOG
     args = ap.parse_args(argv)
     _check_flags(ap, args)
     if args.list:
         print(case_list())
         return 0
+    with run_log.capture() as log:   # (written to RUN/run.log once the run folder is taken)
+        _LOG = (log, f"{ap.prog} {shlex.join(argv)}")
+        try:
+            return _run_command(ap, args)
+        finally:
+            _LOG = None
+
+
+def _open_log(run_dir: Path, resumed: bool) -> None:
+    """RUN/run.log from here on (with the lines printed so far); a folder it cannot be written
+    to is the run's own error to report, not the log's."""
+    if _LOG is not None:
+        try:
+            _LOG[0].open(run_dir, resumed=resumed, command=_LOG[1])
+        except OSError:
+            pass
+
+
+def _run_command(ap: argparse.ArgumentParser, args) -> int:
     if args.resume is not None:
         if _RANKS is not None and _RANKS.rank != 0:
             return _follow_resume(args)
@@ -325,6 +358,7 @@ def _start_run(args, cfg: CaseConfig, sim: Simulation, run_dir: Path) -> int:
         p.unlink()
     if args.overwrite:
         checkpoint.checkpoint_path(run_dir).unlink(missing_ok=True)
+    _open_log(run_dir, resumed=False)
     print(f"{cfg.name}: {sim.n_particles} particles ({sim.initial.n_fluid} fluid), dim {cfg.dim}, "
           f"dx = {cfg.geometry.dx:g} m, h = {cfg.h:.4g} m, c0 = {cfg.c0:.3g} m/s -> {run_dir}")
     if cfg.flow.warm_start:
@@ -446,6 +480,7 @@ def ckpt_name(ckpt: dict) -> str:
 def _continue_run(args, sim: Simulation, schedule, run_dir: Path, until: float) -> int:
     cfg = sim.config
     output_every = schedule.output_every if args.output_every is None else args.output_every
+    _open_log(run_dir, resumed=True)
     print(f"{cfg.name}: resuming {run_dir} at t = {sim.time:.6g} s, step {sim.step} "
           f"({sim.n_particles} particles) -> until t = {until:g} s")
     if _RANKS is not None:
@@ -471,14 +506,14 @@ def _run_and_report(cfg: CaseConfig, sim: Simulation, run_dir: Path, args, *, un
         status = 1
     except checkpoint.RunInterrupted as exc:
         _ranks_finished()
-        print(f"run interrupted: {exc}\nresume with: python -m sphysics_rough.case {resume_hint}",
-              file=sys.stderr)
+        print(f"run interrupted: {exc}\nresume with: {cli.command_line('run', resume_hint)}", file=sys.stderr)
         return checkpoint.exit_code(exc.signum)
     except OSError as exc:   # disk full, a file-size or quota limit, the folder removed under the run
         ckpt = checkpoint.checkpoint_path(run_dir)
         print(f"run stopped: cannot write its outputs to {run_dir} ({exc.strerror or exc}); every file "
-              f"already there is complete" + (f"; after freeing space, resume with: python -m sphysics_rough.case "
-                                              f"{resume_hint}" if ckpt.is_file() else ""), file=sys.stderr)
+              f"already there is complete" + (f"; after freeing space, resume with: "
+                                              f"{cli.command_line('run', resume_hint)}" if ckpt.is_file() else ""),
+              file=sys.stderr)
         if probes._BROKEN_FILES:
             # HDF5 crashes the interpreter's clean-up when it closes a file whose writes failed;
             # every other file is closed and complete, so end the process here

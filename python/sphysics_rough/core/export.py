@@ -28,7 +28,7 @@ from xml.sax.saxutils import quoteattr
 
 import h5py
 
-from .. import cli
+from .. import cli, extras
 from . import io
 
 XDMF_NAME = "particles.xdmf"
@@ -127,10 +127,7 @@ def write_vtk(run_dir: str | Path) -> Path:
     """One VTU file per snapshot in RUN/vtk/ (meshio: points and vertex cells, every field as point
     data, the particle id among them; 2D positions (x, z) as (x, 0, z), z up) and RUN/particles.pvd, the ParaView collection
     that gives each file its time. Needs the optional meshio (pip install 'sphysics_rough[vtk]')."""
-    try:
-        import meshio
-    except ImportError:
-        raise ValueError("--vtk needs meshio, an optional extra: pip install 'sphysics_rough[vtk]'") from None
+    meshio = extras.module("meshio", "vtk", "export --vtk (VTU files)")
     import numpy as np
     run_dir = Path(run_dir)
     snaps = io.list_snapshots(run_dir)
@@ -165,14 +162,19 @@ def write_vtk(run_dir: str | Path) -> Path:
     return pvd
 
 
-def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m sphysics_rough.core.export", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+def build_parser(ap: argparse.ArgumentParser | None = None) -> argparse.ArgumentParser:
+    """The command line (``ap``: the subparser of ``sphysics-rough export`` to fill)."""
+    ap = cli.parser(ap, "python -m sphysics_rough.core.export", __doc__,
+                    formatter_class=argparse.RawDescriptionHelpFormatter)
     cli.add_version(ap)
     ap.add_argument("run", type=Path, help="a run folder (with snapshots/)")
     ap.add_argument("--vtk", action="store_true",
                     help="also write VTU files (RUN/vtk/*.vtu) and their collection RUN/particles.pvd (needs meshio)")
-    args = ap.parse_args(argv)
+    return ap
+
+
+def main(argv: list[str] | None = None, parser: argparse.ArgumentParser | None = None) -> int:
+    args = build_parser(parser).parse_args(argv)
     try:
         paths = [write_xdmf(args.run)] + ([write_vtk(args.run)] if args.vtk else [])
     except (ValueError, OSError) as exc:
